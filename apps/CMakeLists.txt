@@ -1,0 +1,17 @@
+execute_process(COMMAND git describe --always --dirty
+                WORKING_DIRECTORY ${ENSEMBLE_ROOT}
+                OUTPUT_VARIABLE ENSEMBLE_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT ENSEMBLE_GIT_DESCRIBE)
+  set(ENSEMBLE_GIT_DESCRIBE "unknown")
+endif()
+configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/apps/version.h @ONLY)
+
+add_executable(ensemble
+  main.cc
+  cmd_config.cc
+  cmd_demo.cc
+)
+ensemble_target_defaults(ensemble)
+target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(ensemble PRIVATE ensemble_core ensemble_simulators CLI11::CLI11)

@@ -1,0 +1,21 @@
+// The `ensemble` subcommands. Each Register* adds one subcommand to the CLI and sets `*run` to
+// the function that runs it (returns the process exit code) when it is the one chosen.
+#pragma once
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace ensemble::apps {
+
+using RunFn = std::function<int()>;
+
+// Exit codes shared by every subcommand.
+constexpr int kExitOk = 0;
+constexpr int kExitFailure = 1;  // the work ran and failed (a check, a device, a file)
+constexpr int kExitUsage = 2;    // bad flags or a bad config: nothing was done
+
+void RegisterConfigCommand(CLI::App& app, RunFn* run);
+void RegisterDemoCommand(CLI::App& app, RunFn* run);
+
+}  // namespace ensemble::apps

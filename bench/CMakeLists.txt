@@ -1,0 +1,1 @@
+# Benchmarks land with the stages they measure (capture, reconstruction, editing).

@@ -1,0 +1,18 @@
+add_library(ensemble_core
+  calibration_io.cc
+  camera_model.cc
+  frame.cc
+  geometry.cc
+  image.cc
+  log.cc
+  status.cc
+  studio_config.cc
+  transport.cc
+  wire.cc
+  yaml_reader.cc
+)
+ensemble_target_defaults(ensemble_core)
+target_link_libraries(ensemble_core
+  PUBLIC Eigen3::Eigen opencv_core opencv_imgproc yaml-cpp spdlog::spdlog fmt::fmt
+         nlohmann_json::nlohmann_json cppzmq Threads::Threads
+  PRIVATE opencv_imgcodecs)

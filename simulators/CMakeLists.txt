@@ -1,0 +1,5 @@
+add_library(ensemble_simulators
+  studio_rig.cc
+)
+ensemble_target_defaults(ensemble_simulators)
+target_link_libraries(ensemble_simulators PUBLIC ensemble_core)

@@ -1,0 +1,106 @@
+// The `ensemble` binary as a user runs it: help, version, config errors and the demo.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "core/calibration_io.h"
+#include "core/studio_config.h"
+
+namespace ensemble {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+struct CliRun {
+  int exit_code;
+  std::string output;  // stdout and stderr together
+};
+
+CliRun Ensemble(const std::string& args) {
+  const std::string command = std::string(ENSEMBLE_BIN) + " " + args + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  EXPECT_NE(pipe, nullptr);
+  std::string output;
+  char buffer[4096];
+  while (std::size_t n = fread(buffer, 1, sizeof(buffer), pipe)) output.append(buffer, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("ensemble-cli-" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  std::filesystem::path dir_;
+};
+
+TEST_F(Cli, HelpListsTheSubcommands) {
+  const CliRun run = Ensemble("--help");
+  EXPECT_EQ(run.exit_code, 0);
+  EXPECT_THAT(run.output, HasSubstr("config"));
+  EXPECT_THAT(run.output, HasSubstr("demo"));
+  EXPECT_THAT(Ensemble("demo --help").output, HasSubstr("--out"));
+  EXPECT_THAT(Ensemble("config check --help").output, HasSubstr("--config"));
+}
+
+TEST_F(Cli, VersionAndUsageErrors) {
+  const CliRun version = Ensemble("--version");
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_THAT(version.output, HasSubstr("ensemble 0."));
+  const CliRun unknown = Ensemble("capturee");
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_THAT(unknown.output, HasSubstr("unknown command 'capturee'"));
+  EXPECT_EQ(Ensemble("").exit_code, 2);
+  EXPECT_EQ(Ensemble("demo --cameras 0").exit_code, 2);
+}
+
+TEST_F(Cli, ConfigWithAnUnknownKeyIsRefusedNamingFileLineAndKey) {
+  ASSERT_EQ(Ensemble("config default --cameras 3 > " + Path("studio.yaml")).exit_code, 0);
+  EXPECT_EQ(Ensemble("config check " + Path("studio.yaml")).exit_code, 0);
+  std::string text;
+  {
+    std::ifstream in(Path("studio.yaml"));
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto pos = text.find("trigger:");
+  ASSERT_NE(pos, std::string::npos);
+  text.replace(pos, 8, "triger:");
+  std::ofstream(Path("bad.yaml")) << text;
+  for (const std::string& command : std::vector<std::string>{
+           "config check --config ", "demo --out " + Path("out") + " --config "}) {
+    const CliRun run = Ensemble(command + Path("bad.yaml"));
+    EXPECT_EQ(run.exit_code, 2) << command;
+    EXPECT_THAT(run.output, HasSubstr(Path("bad.yaml") + ":5:3: unknown key 'studio.triger'"));
+    EXPECT_THAT(run.output, HasSubstr("did you mean 'trigger'?"));
+  }
+}
+
+TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
+  const CliRun run = Ensemble("demo --cameras 4 --out " + Path("demo"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("all stages passed"));
+  EXPECT_THAT(run.output, Not(HasSubstr("ensemble demo:")));  // the prefix of every failure
+  const auto config = LoadStudioConfig(Path("demo/studio.yaml"));
+  ASSERT_TRUE(config.ok()) << config.status().ToString();
+  EXPECT_EQ(config->cameras.size(), 4u);
+  const auto calib = ReadCalibration(Path("demo/calibration.yaml"));
+  ASSERT_TRUE(calib.ok()) << calib.status().ToString();
+  EXPECT_EQ(calib->cameras.size(), 4u);
+  EXPECT_TRUE(std::filesystem::exists(Path("demo/demo.json")));
+}
+
+}  // namespace
+}  // namespace ensemble

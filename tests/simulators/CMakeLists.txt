@@ -1,0 +1,1 @@
+ensemble_test(simulators_test SOURCES studio_rig_test.cc LIBS ensemble_simulators)
