@@ -1,11 +1,13 @@
 add_library(ensemble_core
   calibration_io.cc
+  checksum.cc
   camera_model.cc
   frame.cc
   geometry.cc
   image.cc
   log.cc
   status.cc
+  take.cc
   studio_config.cc
   transport.cc
   wire.cc
