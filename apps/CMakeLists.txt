@@ -11,6 +11,8 @@ add_executable(ensemble
   main.cc
   cmd_config.cc
   cmd_demo.cc
+  cmd_sim.cc
+  cmd_take.cc
 )
 ensemble_target_defaults(ensemble)
 target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -17,5 +17,7 @@ constexpr int kExitUsage = 2;    // bad flags or a bad config: nothing was done
 
 void RegisterConfigCommand(CLI::App& app, RunFn* run);
 void RegisterDemoCommand(CLI::App& app, RunFn* run);
+void RegisterSimCommand(CLI::App& app, RunFn* run);
+void RegisterTakeCommand(CLI::App& app, RunFn* run);
 
 }  // namespace ensemble::apps

@@ -31,6 +31,8 @@ int main(int argc, char** argv) {
   apps::RunFn run;
   apps::RegisterConfigCommand(app, &run);
   apps::RegisterDemoCommand(app, &run);
+  apps::RegisterSimCommand(app, &run);
+  apps::RegisterTakeCommand(app, &run);
 
   // CLI11 would report an unknown command as a missing one; name it instead.
   if (argc > 1 && argv[1][0] != '-') {

@@ -1,1 +1,3 @@
-# Benchmarks land with the stages they measure (capture, reconstruction, editing).
+add_executable(realism_bench sim/realism_bench.cc)
+ensemble_target_defaults(realism_bench)
+target_link_libraries(realism_bench PRIVATE ensemble_sim_checks)

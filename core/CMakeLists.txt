@@ -6,6 +6,8 @@ add_library(ensemble_core
   geometry.cc
   image.cc
   log.cc
+  mesh.cc
+  occupancy.cc
   status.cc
   take.cc
   studio_config.cc
