@@ -139,28 +139,33 @@ void WorldBounds(const Primitive& prim, Eigen::Vector3d* min_in_world,
 }
 
 namespace {
-// A UV sphere of unit radius mapped through `f(point_on_unit_sphere)`.
+// A closed UV sphere of unit radius (one vertex per pole) mapped through `f(point_on_sphere)`.
 template <typename F>
 TriangleMesh SphereLike(int segments, F f) {
   TriangleMesh mesh;
   const int rings = std::max(4, segments / 2);
-  for (int i = 0; i <= rings; ++i) {
+  auto add = [&](const Eigen::Vector3d& u) {
+    mesh.vertices_in_world.push_back(f(u).template cast<float>());
+  };
+  add(Eigen::Vector3d::UnitZ());
+  for (int i = 1; i < rings; ++i) {
     const double theta = std::numbers::pi * i / rings;
     for (int j = 0; j < segments; ++j) {
       const double phi = 2 * std::numbers::pi * j / segments;
-      const Eigen::Vector3d u(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
-                              std::cos(theta));
-      mesh.vertices_in_world.push_back(f(u).template cast<float>());
+      add({std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta)});
     }
   }
-  auto index = [segments](int i, int j) {
-    return static_cast<std::uint32_t>(i * segments + (j % segments));
+  add(-Eigen::Vector3d::UnitZ());
+  const auto south = static_cast<std::uint32_t>(mesh.vertices_in_world.size() - 1);
+  auto ring = [segments](int i, int j) {  // i in 1..rings-1
+    return static_cast<std::uint32_t>(1 + (i - 1) * segments + (j % segments));
   };
-  for (int i = 0; i < rings; ++i) {
-    for (int j = 0; j < segments; ++j) {
-      if (i > 0) mesh.faces.push_back({index(i, j), index(i + 1, j), index(i, j + 1)});
-      if (i < rings - 1)
-        mesh.faces.push_back({index(i, j + 1), index(i + 1, j), index(i + 1, j + 1)});
+  for (int j = 0; j < segments; ++j) {
+    mesh.faces.push_back({0, ring(1, j), ring(1, j + 1)});
+    mesh.faces.push_back({south, ring(rings - 1, j + 1), ring(rings - 1, j)});
+    for (int i = 1; i < rings - 1; ++i) {
+      mesh.faces.push_back({ring(i, j), ring(i + 1, j), ring(i, j + 1)});
+      mesh.faces.push_back({ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1)});
     }
   }
   return mesh;

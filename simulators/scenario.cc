@@ -109,7 +109,7 @@ ActorPose Handshake(int actor, double t) {
   // Right hands meet beside each other at the midpoint, palms touching, and pump at 2 Hz.
   const double pump =
       0.03 * std::sin(2 * kPi * 2.0 * (t - 4.0)) * Smooth(t, 4.0, 4.2) * (1 - Smooth(t, 6.3, 6.5));
-  const Vector3d grip(0.0, 0.022 * side, 1.02 + pump);
+  const Vector3d grip(0.0, 0.0245 * side, 1.02 + pump);  // palms 25 mm thick: 1 mm overlap
   const double reach = Smooth(t, 3.0, 4.0) * (1 - Smooth(t, 6.5, 7.4));
   if (reach > 0) {
     const Vector3d rest = HandCentre(pose, kRight);

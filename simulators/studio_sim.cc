@@ -43,7 +43,7 @@ Rigid3d CaptureOffset::world_from_scenario() const {
 }
 
 bool CaptureOffset::IsIdentity() const {
-  return rotation_rad == 0 && translation_m.isZero() && offset_s == 0 && speed == 1;
+  return rotation_rad == 0 && translation_m.isZero() && lead_s == 0 && speed == 1;
 }
 
 Status SimOptions::Validate() const {
@@ -70,7 +70,7 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
     if (options.frames > 0) return options.frames;
     if (o.IsIdentity()) return scenario.frame_count;
     return static_cast<int>(
-        std::ceil((o.lead_s() + scenario.duration_s() / o.speed + 0.5) * scenario.fps));
+        std::ceil((o.lead_s + scenario.duration_s() / o.speed + 0.5) * scenario.fps));
   };
   std::vector<TakePlan> plans;
   if (options.actors != ActorsMode::kSeparate) {
@@ -105,6 +105,7 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
       if (inside) break;
     }
     o.offset_s = unit(rng);
+    o.lead_s = 1.0 + o.offset_s;  // a second of standing still before, so offsets stay >= 0
     o.speed = 1.0 + 0.15 * unit(rng);
     plan.frame_count = frames_for(o);
     plans.push_back(plan);
@@ -243,7 +244,7 @@ nlohmann::json OffsetJson(const CaptureOffset& o) {
           {"translation_m", {o.translation_m.x(), o.translation_m.y()}},
           {"time_offset_s", o.offset_s},
           {"speed", o.speed},
-          {"lead_s", o.lead_s()},
+          {"lead_s", o.lead_s},
           {"meaning",
            "take time T shows scenario time (T - lead_s) * speed; world = Rz(rotation) * scenario "
            "+ translation"}};

@@ -35,12 +35,12 @@ std::optional<ActorsMode> ActorsModeFromName(std::string_view name);
 struct CaptureOffset {
   double rotation_rad = 0;  // about the world Z axis through the origin
   Eigen::Vector2d translation_m = Eigen::Vector2d::Zero();
-  double offset_s = 0;  // the action starts 1 + offset_s seconds into the take
+  double offset_s = 0;  // the drawn time offset (−1..1 s)
   double speed = 1;     // scenario seconds per take second (1 ± stretch)
+  double lead_s = 0;    // the action starts this far into the take (separate takes: 1 + offset_s)
 
-  double lead_s() const { return 1.0 + offset_s; }
-  double ScenarioTime(double take_time_s) const { return (take_time_s - lead_s()) * speed; }
-  double TakeTime(double scenario_time_s) const { return scenario_time_s / speed + lead_s(); }
+  double ScenarioTime(double take_time_s) const { return (take_time_s - lead_s) * speed; }
+  double TakeTime(double scenario_time_s) const { return scenario_time_s / speed + lead_s; }
   Rigid3d world_from_scenario() const;
   bool IsIdentity() const;
 };
