@@ -1,12 +1,11 @@
 // `ensemble demo`: the main job on the simulated studio, end to end, with every stage that has
 // landed. Each stage checks its own result; the demo exits non-zero when a check fails.
+#include <chrono>
 #include <cmath>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
-#include <random>
 
 #include <nlohmann/json.hpp>
 
@@ -14,10 +13,11 @@
 #include "core/calibration_io.h"
 #include "core/log.h"
 #include "core/studio_config.h"
+#include "core/take.h"
 #include "core/time.h"
 #include "core/transport.h"
 #include "core/wire.h"
-#include "simulators/studio_rig.h"
+#include "simulators/studio_sim.h"
 
 namespace ensemble::apps {
 
@@ -27,6 +27,8 @@ struct DemoOptions {
   std::string out_dir = "demo-out";
   std::string config_path;  // empty: the default simulated studio
   int cameras = 16;
+  int frames = 25;
+  std::string scenario = "handshake";
   std::uint32_t seed = 1;
 };
 
@@ -50,82 +52,97 @@ Result<StudioConfig> StageConfig(const DemoOptions& options, const std::filesyst
   return reread;
 }
 
-// Stage: the simulated rig's calibration; every camera must see the capture volume, and
-// pixel -> ray -> pixel must close to numerical precision.
-Result<nlohmann::json> StageRig(const StudioConfig& config, std::uint32_t seed,
-                                const std::filesystem::path& out) {
-  sim::RingRigOptions rig;
-  rig.camera_count = static_cast<int>(config.cameras.size());
-  rig.width_px = config.cameras.front().width_px;
-  rig.height_px = config.cameras.front().height_px;
-  rig.seed = seed;
-  ENSEMBLE_ASSIGN_OR_RETURN(StudioCalibration calib, sim::MakeRingRig(rig));
-  for (std::size_t i = 0; i < calib.cameras.size(); ++i) calib.cameras[i].id = config.cameras[i].id;
-  const std::string path = (out / "calibration.yaml").string();
-  ENSEMBLE_RETURN_IF_ERROR(WriteCalibration(calib, path));
-  ENSEMBLE_ASSIGN_OR_RETURN(const StudioCalibration reread, ReadCalibration(path));
-
-  // The capture volume the reconstruction will carve: 2 × 2 m of floor, 2 m high.
-  std::vector<Eigen::Vector3d> volume;
-  for (double x : {-1.0, 0.0, 1.0})
-    for (double y : {-1.0, 0.0, 1.0})
-      for (double z : {0.0, 1.0, 2.0}) volume.emplace_back(x, y, z);
-  double worst_roundtrip_px = 0;
-  int worst_visible = static_cast<int>(volume.size());
-  for (const Camera& cam : reread.cameras) {
-    int visible = 0;
-    for (const auto& p : volume) {
-      const auto pixel = cam.PixelFromWorld(p);
-      if (!pixel || !cam.intrinsics.Contains(*pixel)) continue;
-      ++visible;
-      ENSEMBLE_ASSIGN_OR_RETURN(const Ray3d ray, cam.WorldRayFromPixel(*pixel));
-      const auto back = cam.PixelFromWorld(ray.At((p - ray.origin_in_world).norm()));
-      worst_roundtrip_px = std::max(worst_roundtrip_px, (*back - *pixel).norm());
+// Stage: the simulated studio performs the scenario twice, each actor alone, with its own
+// spatial offset and time warp: the separately captured takes the editor composes.
+Result<std::vector<std::string>> StageSimulate(const DemoOptions& options,
+                                               const StudioConfig& config,
+                                               const std::filesystem::path& out) {
+  sim::SimOptions sim;
+  sim.scenario = options.scenario;
+  sim.actors = sim::ActorsMode::kSeparate;
+  sim.frames = options.frames;
+  sim.rig.camera_count = static_cast<int>(config.cameras.size());
+  sim.rig.width_px = config.cameras.front().width_px;
+  sim.rig.height_px = config.cameras.front().height_px;
+  sim.pixel_format = config.cameras.front().pixel_format;
+  sim.seed = options.seed;
+  const std::string dir = (out / "takes" / options.scenario).string();
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);  // the demo's own output from an earlier run
+  auto last = std::chrono::steady_clock::now();
+  const auto summary = sim::RenderTakes(sim, dir, [&](std::int64_t done, std::int64_t total) {
+    if (std::chrono::steady_clock::now() - last > std::chrono::seconds(2) || done == total) {
+      last = std::chrono::steady_clock::now();
+      std::cout << "      rendered " << done << "/" << total << " frame sets" << std::endl;
     }
-    worst_visible = std::min(worst_visible, visible);
+  });
+  if (!summary.ok()) return summary.status();
+  for (const auto& take : summary->take_dirs) {
+    ENSEMBLE_ASSIGN_OR_RETURN(const TakeManifest manifest, ReadTakeManifest(take));
+    std::cout << "      " << take << ": " << manifest.cameras.size() << " cameras x "
+              << manifest.frame_count << " frames, truth in " << take << "/truth\n";
   }
-  std::cout << "      " << reread.cameras.size() << " cameras on a " << rig.radius_m
-            << " m ring; every camera sees >= " << worst_visible << "/" << volume.size()
-            << " capture-volume sample points; worst pixel->ray->pixel error " << worst_roundtrip_px
-            << " px -> " << path << "\n";
-  if (worst_visible < static_cast<int>(volume.size()) * 2 / 3) {
-    return FailedPrecondition("a camera of the rig sees less than 2/3 of the capture volume");
-  }
-  if (worst_roundtrip_px > 1e-6) return Internal("camera model round trip exceeds 1e-6 px");
-  return nlohmann::json{{"cameras", reread.cameras.size()},
-                        {"min_visible_volume_points", worst_visible},
-                        {"volume_points", volume.size()},
-                        {"worst_roundtrip_px", worst_roundtrip_px}};
+  std::cout << "      " << summary->frames_written << " frame sets in " << summary->seconds
+            << " s\n";
+  return summary->take_dirs;
 }
 
-// Stage: one frame set of full-size frames through the wire format over in-process ZeroMQ,
-// decoded and compared byte for byte. (Test-pattern pixels until the renderer lands.)
-Result<nlohmann::json> StageTransport(const StudioConfig& config, std::uint32_t seed) {
+// Stage: every recorded frame's checksum, the calibration read back, and the camera model's
+// pixel -> ray -> pixel round trip over the capture volume.
+Result<nlohmann::json> StageVerify(const std::vector<std::string>& takes) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& take : takes) {
+    ENSEMBLE_ASSIGN_OR_RETURN(const TakeScanReport report, VerifyTake(take));
+    if (report.bad_records != 0 || report.torn_bytes != 0) {
+      return DataLoss(take + ": " + std::to_string(report.bad_records) + " damaged records");
+    }
+    ENSEMBLE_ASSIGN_OR_RETURN(const auto reader, TakeReader::Open(take));
+    ENSEMBLE_ASSIGN_OR_RETURN(const StudioCalibration calib, reader->ReadCalibration());
+    double worst_roundtrip_px = 0;
+    int worst_visible = 1 << 30;
+    int points = 0;
+    for (const Camera& cam : calib.cameras) {
+      int visible = 0;
+      points = 0;
+      for (double x : {-1.0, 0.0, 1.0})
+        for (double y : {-1.0, 0.0, 1.0})
+          for (double z : {0.0, 1.0, 2.0}) {
+            ++points;
+            const Eigen::Vector3d p(x, y, z);
+            const auto pixel = cam.PixelFromWorld(p);
+            if (!pixel || !cam.intrinsics.Contains(*pixel)) continue;
+            ++visible;
+            ENSEMBLE_ASSIGN_OR_RETURN(const Ray3d ray, cam.WorldRayFromPixel(*pixel));
+            const auto back = cam.PixelFromWorld(ray.At((p - ray.origin_in_world).norm()));
+            worst_roundtrip_px = std::max(worst_roundtrip_px, (*back - *pixel).norm());
+          }
+      worst_visible = std::min(worst_visible, visible);
+    }
+    std::cout << "      " << take << ": " << report.records
+              << " frames, checksums OK; every camera sees >= " << worst_visible << "/" << points
+              << " capture-volume points; pixel->ray->pixel <= " << worst_roundtrip_px << " px\n";
+    if (worst_roundtrip_px > 1e-6) return Internal("camera model round trip exceeds 1e-6 px");
+    out.push_back({{"take", take},
+                   {"records", report.records},
+                   {"min_visible_volume_points", worst_visible},
+                   {"worst_roundtrip_px", worst_roundtrip_px}});
+  }
+  return out;
+}
+
+// Stage: one recorded frame set through the wire format over in-process ZeroMQ, decoded and
+// compared byte for byte.
+Result<nlohmann::json> StageTransport(const std::string& take) {
+  ENSEMBLE_ASSIGN_OR_RETURN(const auto reader, TakeReader::Open(take));
   zmq::context_t context(1);
   zmq::socket_t pull(context, zmq::socket_type::pull);
   zmq::socket_t push(context, zmq::socket_type::push);
   pull.bind("inproc://demo-frames");
   push.connect("inproc://demo-frames");
-  std::mt19937 rng(seed);
-  std::vector<Frame> sent;
-  for (const CameraConfig& c : config.cameras) {
-    Frame frame;
-    frame.meta.camera_id = c.id;
-    frame.meta.trigger_index = TriggerIndex(0);
-    frame.meta.host_ns = HostNow();
-    frame.meta.exposure_us = static_cast<std::uint32_t>(c.exposure_us);
-    frame.image = Image(c.width_px, c.height_px, c.pixel_format);
-    for (std::size_t i = 0; i < frame.image.size_bytes(); i += 4) {
-      const std::uint32_t r = rng();
-      std::memcpy(frame.image.data() + i, &r,
-                  std::min<std::size_t>(4, frame.image.size_bytes() - i));
-    }
-    sent.push_back(std::move(frame));
-  }
-  std::size_t bytes = 0;
+  std::size_t bytes = 0, matched = 0;
   const std::int64_t start_ns = MonotonicNowNs();
-  std::size_t matched = 0;
-  for (const Frame& frame : sent) {
+  for (const TakeCamera& camera : reader->manifest().cameras) {
+    ENSEMBLE_ASSIGN_OR_RETURN(const Frame frame, reader->Read(camera.id, FrameIndex(0)));
     ENSEMBLE_RETURN_IF_ERROR(
         SendMessage(push, wire::EncodeFrameMetadata(frame), frame.image.bytes()));
     ENSEMBLE_ASSIGN_OR_RETURN(auto received, ReceiveMessage(pull, std::chrono::milliseconds(5000)));
@@ -136,12 +153,12 @@ Result<nlohmann::json> StageTransport(const StudioConfig& config, std::uint32_t 
     if (decoded.meta == frame.meta && decoded.image.bytes() == frame.image.bytes()) ++matched;
   }
   const double seconds = static_cast<double>(MonotonicNowNs() - start_ns) * 1e-9;
-  std::cout << "      " << matched << "/" << sent.size() << " frames bit-identical after "
+  const std::size_t cameras = reader->manifest().cameras.size();
+  std::cout << "      " << matched << "/" << cameras << " recorded frames bit-identical after "
             << "encode -> ZeroMQ -> decode, " << bytes / 1e6 << " MB at " << bytes / 1e6 / seconds
             << " MB/s\n";
-  if (matched != sent.size()) return DataLoss("frames changed in transit");
-  return nlohmann::json{
-      {"frames", sent.size()}, {"bytes", bytes}, {"mb_per_s", bytes / 1e6 / seconds}};
+  if (matched != cameras) return DataLoss("frames changed in transit");
+  return nlohmann::json{{"frames", cameras}, {"bytes", bytes}, {"mb_per_s", bytes / 1e6 / seconds}};
 }
 
 int RunDemo(const DemoOptions& options) {
@@ -153,7 +170,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 3;
+  constexpr int kStages = 4;
   nlohmann::json summary;
   Stage(1, kStages, "studio config");
   auto config = StageConfig(options, out);
@@ -161,15 +178,22 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: " << config.status().message() << "\n";
     return kExitUsage;
   }
-  Stage(2, kStages, "simulated camera rig and calibration");
-  auto rig = StageRig(*config, options.seed, out);
-  if (!rig.ok()) {
-    std::cerr << "ensemble demo: rig: " << rig.status().ToString() << "\n";
+  Stage(2, kStages, "simulated studio: '" + options.scenario + "', each actor captured separately");
+  auto takes = StageSimulate(options, *config, out);
+  if (!takes.ok()) {
+    std::cerr << "ensemble demo: simulate: " << takes.status().ToString() << "\n";
     return kExitFailure;
   }
-  summary["rig"] = *rig;
-  Stage(3, kStages, "frame transport (wire format over ZeroMQ)");
-  auto transport = StageTransport(*config, options.seed);
+  summary["takes"] = *takes;
+  Stage(3, kStages, "takes verified: checksums, calibration, camera model");
+  auto verified = StageVerify(*takes);
+  if (!verified.ok()) {
+    std::cerr << "ensemble demo: verify: " << verified.status().ToString() << "\n";
+    return kExitFailure;
+  }
+  summary["verify"] = *verified;
+  Stage(4, kStages, "frame transport (wire format over ZeroMQ)");
+  auto transport = StageTransport(takes->front());
   if (!transport.ok()) {
     std::cerr << "ensemble demo: transport: " << transport.status().ToString() << "\n";
     return kExitFailure;
@@ -192,6 +216,12 @@ void RegisterDemoCommand(CLI::App& app, RunFn* run) {
                    "A studio config to use instead of the default simulated studio");
   demo->add_option("--cameras", options->cameras, "Number of simulated cameras (default studio)")
       ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  demo->add_option("--scenario", options->scenario, "The scenario the simulated actors perform")
+      ->capture_default_str();
+  demo->add_option("--frames", options->frames,
+                   "Frames per separately captured take (0: the whole scenario)")
+      ->check(CLI::Range(0, 100000))
       ->capture_default_str();
   demo->add_option("--seed", options->seed, "Seed of everything random")->capture_default_str();
   demo->callback([run, options] { *run = [options] { return RunDemo(*options); }; });

@@ -1,3 +1,7 @@
 add_executable(realism_bench sim/realism_bench.cc)
 ensemble_target_defaults(realism_bench)
 target_link_libraries(realism_bench PRIVATE ensemble_sim_checks)
+
+add_executable(render_bench sim/render_bench.cc)
+ensemble_target_defaults(render_bench)
+target_link_libraries(render_bench PRIVATE ensemble_simulators benchmark::benchmark)

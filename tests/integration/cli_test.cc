@@ -50,8 +50,10 @@ class Cli : public ::testing::Test {
 TEST_F(Cli, HelpListsTheSubcommands) {
   const CliRun run = Ensemble("--help");
   EXPECT_EQ(run.exit_code, 0);
-  EXPECT_THAT(run.output, HasSubstr("config"));
-  EXPECT_THAT(run.output, HasSubstr("demo"));
+  for (const char* command : {"config", "demo", "sim", "take"})
+    EXPECT_THAT(run.output, HasSubstr(command));
+  EXPECT_THAT(Ensemble("sim render --help").output, HasSubstr("--actors"));
+  EXPECT_THAT(Ensemble("sim list").output, HasSubstr("chambara"));
   EXPECT_THAT(Ensemble("demo --help").output, HasSubstr("--out"));
   EXPECT_THAT(Ensemble("config check --help").output, HasSubstr("--config"));
 }
@@ -89,17 +91,50 @@ TEST_F(Cli, ConfigWithAnUnknownKeyIsRefusedNamingFileLineAndKey) {
 }
 
 TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
-  const CliRun run = Ensemble("demo --cameras 4 --out " + Path("demo"));
+  const CliRun run = Ensemble("demo --cameras 4 --frames 3 --out " + Path("demo"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("all stages passed"));
   EXPECT_THAT(run.output, Not(HasSubstr("ensemble demo:")));  // the prefix of every failure
   const auto config = LoadStudioConfig(Path("demo/studio.yaml"));
   ASSERT_TRUE(config.ok()) << config.status().ToString();
   EXPECT_EQ(config->cameras.size(), 4u);
-  const auto calib = ReadCalibration(Path("demo/calibration.yaml"));
-  ASSERT_TRUE(calib.ok()) << calib.status().ToString();
-  EXPECT_EQ(calib->cameras.size(), 4u);
+  for (const char* take : {"A", "B"}) {
+    const std::string dir = Path("demo/takes/handshake/") + take;
+    const auto calib = ReadCalibration(dir + "/calibration.yaml");
+    ASSERT_TRUE(calib.ok()) << calib.status().ToString();
+    EXPECT_EQ(calib->cameras.size(), 4u);
+    EXPECT_EQ(Ensemble("take verify " + dir).exit_code, 0);
+    const CliRun info = Ensemble("take info --json " + dir);
+    EXPECT_EQ(info.exit_code, 0);
+    EXPECT_THAT(info.output, HasSubstr("\"frame_sets\""));
+  }
   EXPECT_TRUE(std::filesystem::exists(Path("demo/demo.json")));
+}
+
+}  // namespace
+}  // namespace ensemble
+
+namespace ensemble {
+namespace {
+
+TEST_F(Cli, SimRenderWritesATakeThatTheTakeToolsRead) {
+  const std::string dir = Path("take");
+  const CliRun render = Ensemble(
+      "sim render --scenario kungfu --frames 2 --cameras 2 --width 320 --height 240 --out " + dir);
+  ASSERT_EQ(render.exit_code, 0) << render.output;
+  const CliRun info = Ensemble("take info " + dir);
+  EXPECT_THAT(info.output, HasSubstr("frame sets: 2 complete, 0 incomplete"));
+  EXPECT_EQ(
+      Ensemble("take export " + dir + " --camera 1 --frame 1 --out " + Path("f.png")).exit_code, 0);
+  EXPECT_TRUE(std::filesystem::exists(Path("f.png")));
+  EXPECT_EQ(
+      Ensemble("take export " + dir + " --camera 1 --frame 9 --out " + Path("g.png")).exit_code, 2);
+  // Rendering over an existing take is refused; bad arguments are usage errors.
+  EXPECT_EQ(Ensemble("sim render --frames 1 --cameras 1 --out " + dir).exit_code, 2);
+  const CliRun bad = Ensemble("sim render --scenario tango --out " + Path("x"));
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_THAT(bad.output, HasSubstr("unknown scenario 'tango'"));
+  EXPECT_EQ(Ensemble("sim render --actors C --out " + Path("y")).exit_code, 2);
 }
 
 }  // namespace
