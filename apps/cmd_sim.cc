@@ -6,6 +6,7 @@
 
 #include "apps/commands.h"
 #include "core/studio_config.h"
+#include "simulators/scene_spec.h"
 #include "simulators/studio_sim.h"
 
 namespace ensemble::apps {
@@ -14,6 +15,9 @@ namespace {
 
 struct RenderFlags {
   sim::SimOptions options;
+  std::string scene;
+  // The flags that a scene spec also sets: given on the command line, they win.
+  std::vector<CLI::Option*> scene_overrides;
   std::string actors = "both";
   std::string pixel_format = "BayerGR8";
   std::string backdrop = "uniform";
@@ -43,6 +47,35 @@ class Progress {
 
 int RunRender(RenderFlags& flags) {
   sim::SimOptions& o = flags.options;
+  if (!flags.scene.empty()) {
+    sim::SimOptions from_scene;
+    if (Status s = sim::LoadSceneSpec(flags.scene, &from_scene); !s.ok()) {
+      std::cerr << "ensemble sim render: " << s.message() << "\n";
+      return kExitUsage;
+    }
+    auto given = [&](const char* name) {
+      for (CLI::Option* opt : flags.scene_overrides) {
+        if (opt->get_name() == name && opt->count() > 0) return true;
+      }
+      return false;
+    };
+    if (!given("--cameras")) o.rig.camera_count = from_scene.rig.camera_count;
+    if (!given("--width")) o.rig.width_px = from_scene.rig.width_px;
+    if (!given("--height")) o.rig.height_px = from_scene.rig.height_px;
+    if (!given("--pixel-format"))
+      flags.pixel_format = std::string(PixelFormatName(from_scene.pixel_format));
+    if (!given("--backdrop"))
+      flags.backdrop =
+          from_scene.look.backdrop == sim::Backdrop::kChromaGreen ? "green" : "uniform";
+    if (!given("--color-variation")) o.color_variation = from_scene.color_variation;
+    const auto keep = o.rig;
+    o.rig = from_scene.rig;
+    o.rig.camera_count = keep.camera_count;
+    o.rig.width_px = keep.width_px;
+    o.rig.height_px = keep.height_px;
+    o.look = from_scene.look;
+    o.given_offsets = from_scene.given_offsets;
+  }
   const auto actors = sim::ActorsModeFromName(flags.actors);
   const auto format = PixelFormatFromName(flags.pixel_format);
   if (!actors) {
@@ -107,21 +140,28 @@ void RegisterSimCommand(CLI::App& app, RunFn* run) {
       ->capture_default_str();
   render->add_option("--frames", o.frames, "Frames per take (0: the whole scenario)")
       ->capture_default_str();
-  render->add_option("--cameras", o.rig.camera_count, "Cameras on the ring")
-      ->check(CLI::Range(1, 256))
-      ->capture_default_str();
-  render->add_option("--width", o.rig.width_px, "Image width in pixels")->capture_default_str();
-  render->add_option("--height", o.rig.height_px, "Image height in pixels")->capture_default_str();
-  render
-      ->add_option("--pixel-format", flags->pixel_format,
-                   "Mono8, BayerRG8, BayerGR8, BayerGB8, BayerBG8 or RGB8")
-      ->capture_default_str();
-  render->add_option("--backdrop", flags->backdrop, "uniform | green (chroma key)")
-      ->check(CLI::IsMember({"uniform", "green"}))
-      ->capture_default_str();
-  render->add_flag(
+  render->add_option("--scene", flags->scene,
+                     "A scene spec (YAML: rig, image, studio, lights, separate offsets; see "
+                     "docs/examples/scene.yaml); flags given as well win");
+  auto& overrides = flags->scene_overrides;
+  overrides.push_back(render->add_option("--cameras", o.rig.camera_count, "Cameras on the ring")
+                          ->check(CLI::Range(1, 256))
+                          ->capture_default_str());
+  overrides.push_back(render->add_option("--width", o.rig.width_px, "Image width in pixels")
+                          ->capture_default_str());
+  overrides.push_back(render->add_option("--height", o.rig.height_px, "Image height in pixels")
+                          ->capture_default_str());
+  overrides.push_back(render
+                          ->add_option("--pixel-format", flags->pixel_format,
+                                       "Mono8, BayerRG8, BayerGR8, BayerGB8, BayerBG8 or RGB8")
+                          ->capture_default_str());
+  overrides.push_back(
+      render->add_option("--backdrop", flags->backdrop, "uniform | green (chroma key)")
+          ->check(CLI::IsMember({"uniform", "green"}))
+          ->capture_default_str());
+  overrides.push_back(render->add_flag(
       "--color-variation", o.color_variation,
-      "Give each camera its own colour response (gain, gamma, channel mix, vignetting)");
+      "Give each camera its own colour response (gain, gamma, channel mix, vignetting)"));
   render->add_option("--voxel", o.voxel_m, "Voxel size of the truth occupancy (m)")
       ->capture_default_str();
   render->add_flag(

@@ -47,12 +47,12 @@ float ValueNoise(const Eigen::Vector3d& p, std::uint32_t seed) {
   return result;
 }
 
-const Eigen::Vector3d kKeyLight = Eigen::Vector3d(0.2, 0.1, 1.0).normalized();
-const Eigen::Vector3d kFillLight = Eigen::Vector3d(-0.3, -0.6, 0.4).normalized();
-
-float Irradiance(const Eigen::Vector3d& n) {
-  return static_cast<float>(0.5 + 0.45 * std::max(0.0, n.dot(kKeyLight)) +
-                            0.2 * std::max(0.0, n.dot(kFillLight)));
+float Irradiance(const Eigen::Vector3d& n, const LookOptions& look) {
+  return look.ambient +
+         look.key.intensity *
+             static_cast<float>(std::max(0.0, n.dot(look.key.direction_to_light))) +
+         look.fill.intensity *
+             static_cast<float>(std::max(0.0, n.dot(look.fill.direction_to_light)));
 }
 
 Eigen::Vector3f Albedo(const Primitive& prim, const Hit& hit, const Textures& tex) {
@@ -111,16 +111,16 @@ Eigen::Vector3f Albedo(const Primitive& prim, const Hit& hit, const Textures& te
 }
 
 Eigen::Vector3f Shade(const Primitive& prim, const Hit& hit, const Eigen::Vector3d& dir,
-                      const Textures& tex) {
+                      const Textures& tex, const LookOptions& look) {
   Eigen::Vector3d n = hit.normal_in_world;
   if (n.dot(dir) > 0) n = -n;
   // Boards are lit evenly (a calibration target is lit for detection); bodies are shaded.
-  const float irradiance = prim.material.kind == MaterialKind::kBoard ? 1.0f : Irradiance(n);
+  const float irradiance = prim.material.kind == MaterialKind::kBoard ? 1.0f : Irradiance(n, look);
   Eigen::Vector3f color = Albedo(prim, hit, tex) * irradiance;
   if (prim.material.kind == MaterialKind::kMetal) {
     const Eigen::Vector3d reflected = dir - 2 * dir.dot(n) * n;
-    color += Eigen::Vector3f::Constant(
-        static_cast<float>(0.6 * std::pow(std::max(0.0, reflected.dot(kKeyLight)), 20)));
+    color += Eigen::Vector3f::Constant(static_cast<float>(
+        0.6 * std::pow(std::max(0.0, reflected.dot(look.key.direction_to_light)), 20)));
   }
   return color;
 }
@@ -150,7 +150,7 @@ Eigen::Vector3f BackgroundRadiance(const Eigen::Vector3d& o, const Eigen::Vector
     if (p.head<2>().norm() < radius) {
       const float n = ValueNoise(p * 4.0, 991) * 0.5f + ValueNoise(p * 25.0, 992) * 0.5f;
       return Eigen::Vector3f(0.33f, 0.32f, 0.31f) * (0.85f + 0.3f * n) *
-             Irradiance(Eigen::Vector3d::UnitZ());
+             Irradiance(Eigen::Vector3d::UnitZ(), look);
     }
   }
   // The backdrop cylinder around the studio, and the dark grid above it.
@@ -304,7 +304,7 @@ void Renderer::Render(int camera_index, const std::vector<Primitive>& primitives
       return Eigen::Vector3f::Constant(-1);  // background: the caller uses its cached radiance
     }
     if (label) *label = LabelOf(primitives[best].owner, primitives[best].part);
-    return Shade(primitives[best], best_hit, dir, tex);
+    return Shade(primitives[best], best_hit, dir, tex, look_);
   };
 
   // The sensor: crosstalk and gains, exposure and vignetting, the response curve, noise.

@@ -31,7 +31,16 @@ struct ColorResponse {
   float vignetting = 0.0f;  // relative light loss at the image corner (0..0.8), cos⁴-like
 };
 
+struct Light {
+  Eigen::Vector3d direction_to_light = Eigen::Vector3d(0.2, 0.1, 1.0).normalized();
+  float intensity = 0.45f;
+};
+
 struct LookOptions {
+  // Lambertian lighting: ambient plus directional lights (the studio's light grid).
+  float ambient = 0.5f;
+  Light key;
+  Light fill{Eigen::Vector3d(-0.3, -0.6, 0.4).normalized(), 0.2f};
   Backdrop backdrop = Backdrop::kUniform;
   double backdrop_radius_m = 4.5;
   double backdrop_height_m = 3.5;

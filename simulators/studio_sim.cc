@@ -59,6 +59,13 @@ Status SimOptions::Validate() const {
   if (!(voxel_m >= 0.002 && voxel_m <= 0.2))
     return InvalidArgument("voxel size must be in [0.002, 0.2] m");
   ENSEMBLE_RETURN_IF_ERROR(rig.Validate());
+  for (const auto& o : given_offsets) {
+    if (o && (!(o->speed >= 0.5 && o->speed <= 2.0) || o->lead_s < 0 || o->lead_s > 10 ||
+              o->translation_m.norm() > 3.0)) {
+      return InvalidArgument(
+          "separate-capture offsets out of range: speed 0.5..2, lead 0..10 s, translation <= 3 m");
+    }
+  }
   if (IsBayer(pixel_format) && (rig.width_px % 2 || rig.height_px % 2)) {
     return InvalidArgument("Bayer images need an even width and height");
   }
@@ -93,6 +100,12 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
     plan.name = actor == 0 ? "A" : "B";
     plan.actors = {actor};
     CaptureOffset& o = plan.offsets[actor];
+    if (options.given_offsets[actor]) {
+      o = *options.given_offsets[actor];
+      plan.frame_count = frames_for(o);
+      plans.push_back(plan);
+      continue;
+    }
     for (int attempt = 0; attempt < 10000; ++attempt) {
       o.rotation_rad = std::numbers::pi * unit(rng);
       o.translation_m = Eigen::Vector2d(1.5 * unit(rng), 1.5 * unit(rng));

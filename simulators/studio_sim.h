@@ -67,6 +67,8 @@ struct SimOptions {
   bool write_meshes = true;
   std::uint32_t seed = 1;
   int threads = 0;  // 0: one per core
+  // Offsets of separately captured takes given by the user (A, B); drawn from the seed if absent.
+  std::array<std::optional<CaptureOffset>, 2> given_offsets;
 
   Status Validate() const;
 };
