@@ -229,11 +229,14 @@ Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double m
               nearest = std::min(
                   nearest, static_cast<double>(cv::norm(charuco_corners[j] - charuco_corners[k])));
           }
-          const int half = std::clamp(static_cast<int>(0.35 * nearest), 3, 10);
+          // A wide window first (it reaches misplaced corners), then a narrow one (precision).
           std::vector<cv::Point2f> one = {charuco_corners[k]};
-          cv::cornerSubPix(
-              gray, one, cv::Size(half, half), cv::Size(-1, -1),
-              cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 1e-3));
+          for (double fraction : {0.35, 0.15}) {
+            const int half = std::clamp(static_cast<int>(fraction * nearest), 2, 10);
+            cv::cornerSubPix(
+                gray, one, cv::Size(half, half), cv::Size(-1, -1),
+                cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 1e-3));
+          }
           charuco_corners[k] = one[0];
         }
       }
