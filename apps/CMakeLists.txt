@@ -16,4 +16,4 @@ add_executable(ensemble
 )
 ensemble_target_defaults(ensemble)
 target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(ensemble PRIVATE ensemble_core ensemble_simulators CLI11::CLI11)
+target_link_libraries(ensemble PRIVATE ensemble_core ensemble_simulators CLI11::CLI11 opencv_imgcodecs)

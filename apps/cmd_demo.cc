@@ -11,7 +11,6 @@
 
 #include "apps/commands.h"
 #include "core/calibration_io.h"
-#include "core/log.h"
 #include "core/studio_config.h"
 #include "core/take.h"
 #include "core/time.h"
@@ -162,7 +161,6 @@ Result<nlohmann::json> StageTransport(const std::string& take) {
 }
 
 int RunDemo(const DemoOptions& options) {
-  auto log = log::Get("demo");
   const std::filesystem::path out(options.out_dir);
   std::error_code ec;
   std::filesystem::create_directories(out, ec);

@@ -18,5 +18,4 @@ add_library(ensemble_core
 ensemble_target_defaults(ensemble_core)
 target_link_libraries(ensemble_core
   PUBLIC Eigen3::Eigen opencv_core opencv_imgproc yaml-cpp spdlog::spdlog fmt::fmt
-         nlohmann_json::nlohmann_json cppzmq Threads::Threads
-  PRIVATE opencv_imgcodecs)
+         nlohmann_json::nlohmann_json cppzmq Threads::Threads)
