@@ -38,6 +38,7 @@ endif()
 
 add_subdirectory(core)
 add_subdirectory(simulators)
+add_subdirectory(sync)
 add_subdirectory(apps)
 
 if(ENSEMBLE_BUILD_TESTS)

@@ -1,0 +1,1 @@
+ensemble_test(sync_test SOURCES sync_test.cc LIBS ensemble_sync)
