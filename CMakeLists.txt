@@ -37,8 +37,9 @@ if(ENSEMBLE_BUILD_FUZZ)
 endif()
 
 add_subdirectory(core)
-add_subdirectory(simulators)
 add_subdirectory(sync)
+add_subdirectory(capture)
+add_subdirectory(simulators)
 add_subdirectory(apps)
 
 if(ENSEMBLE_BUILD_TESTS)

@@ -1,0 +1,1 @@
+ensemble_test(capture_test SOURCES camera_conformance_test.cc LIBS ensemble_capture ensemble_simulators)

@@ -1,0 +1,176 @@
+// One conformance suite for every camera backend (libcamera's lc-compliance, in spirit). Each
+// backend registers a factory; a backend whose device is absent is skipped, not failed.
+#include <unistd.h>
+
+#include <filesystem>
+#include <functional>
+
+#include <gtest/gtest.h>
+
+#include "capture/camera.h"
+#include "simulators/sim_camera.h"
+#include "simulators/studio_sim.h"
+#include "sync/frame_id.h"
+
+namespace ensemble::capture {
+namespace {
+
+struct Backend {
+  std::string name;
+  // A fresh camera and the settings it supports, or a status to skip with.
+  std::function<Result<std::pair<std::unique_ptr<Camera>, CameraSettings>>()> open;
+};
+
+// The simulated backend plays a small rendered take (rendered once per test binary).
+Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenSim() {
+  // One per process (ctest runs the cases of this binary in parallel), removed at exit.
+  struct TempDir {
+    std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                 ("ensemble-conformance-take-" + std::to_string(::getpid()));
+    ~TempDir() { std::filesystem::remove_all(path); }
+  };
+  static const TempDir temp;
+  static const std::string dir = [] {
+    const auto& path = temp.path;
+    std::filesystem::remove_all(path);
+    sim::SimOptions o;
+    o.scenario = "kungfu";
+    o.frames = 4;
+    o.rig.camera_count = 2;
+    o.rig.width_px = 320;
+    o.rig.height_px = 240;
+    o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
+    const auto summary = sim::RenderTakes(o, path.string(), nullptr);
+    return summary.ok() ? path.string() : std::string();
+  }();
+  if (dir.empty()) return Internal("could not render the conformance take");
+  ENSEMBLE_ASSIGN_OR_RETURN(auto reader, TakeReader::Open(dir));
+  std::shared_ptr<const TakeReader> take(std::move(reader));
+  ENSEMBLE_ASSIGN_OR_RETURN(auto camera, sim::SimCamera::Open(take, CameraId(1), CameraId(7)));
+  CameraSettings settings;
+  settings.width_px = 320;
+  settings.height_px = 240;
+  return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
+}
+
+class Conformance : public ::testing::TestWithParam<Backend> {
+ protected:
+  void SetUp() override {
+    auto opened = GetParam().open();
+    if (!opened.ok()) GTEST_SKIP() << GetParam().name << ": " << opened.status().ToString();
+    camera_ = std::move(opened->first);
+    settings_ = opened->second;
+  }
+  std::vector<Frame> Collect(std::chrono::milliseconds for_how_long) {
+    std::vector<Frame> frames;
+    const auto end = std::chrono::steady_clock::now() + for_how_long;
+    while (std::chrono::steady_clock::now() < end) {
+      auto f = camera_->NextFrame(std::chrono::milliseconds(20));
+      EXPECT_TRUE(f.ok()) << f.status().ToString();
+      if (f.ok() && f->has_value()) frames.push_back(std::move(**f));
+    }
+    return frames;
+  }
+  std::unique_ptr<Camera> camera_;
+  CameraSettings settings_;
+};
+
+TEST_P(Conformance, FreeRunDeliversEveryFrameAtTheRateWithContiguousIdsAndTimestamps) {
+  settings_.trigger = TriggerMode::kFreeRun;
+  settings_.fps = 25;
+  ASSERT_TRUE(camera_->Configure(settings_).ok());
+  ASSERT_TRUE(camera_->Start().ok());
+  const std::vector<Frame> frames = Collect(std::chrono::milliseconds(1200));
+  ASSERT_TRUE(camera_->Stop().ok());
+  EXPECT_GE(frames.size(), 27u);
+  EXPECT_LE(frames.size(), 31u);
+  sync::FrameIdUnwrapper ids;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const Frame& f = frames[i];
+    EXPECT_EQ(f.meta.camera_id, camera_->id());
+    EXPECT_EQ(f.meta.status, FrameStatus::kOk);
+    EXPECT_EQ(f.image.width_px(), settings_.width_px);
+    EXPECT_EQ(f.image.format(), settings_.pixel_format);
+    const auto id = ids.Push(f.meta.camera_frame_id);
+    ASSERT_TRUE(id.has_value());
+    EXPECT_EQ(id->skipped, 0) << "frame " << i;
+    if (i > 0) {
+      const double period_ms = (f.meta.device_ns - frames[i - 1].meta.device_ns) * 1e-6;
+      EXPECT_NEAR(period_ms, 40.0 * (1 + 30e-6), 0.01)
+          << "frame " << i;  // device clock: exact, drifting
+      EXPECT_GT(f.meta.host_ns, frames[i - 1].meta.host_ns);
+    }
+  }
+  EXPECT_EQ(camera_->health().frames_underrun, 0);
+}
+
+TEST_P(Conformance, SoftwareTriggerGivesOneFramePerTriggerAndNoneWithout) {
+  settings_.trigger = TriggerMode::kSoftware;
+  ASSERT_TRUE(camera_->Configure(settings_).ok());
+  ASSERT_TRUE(camera_->Start().ok());
+  auto none = camera_->NextFrame(std::chrono::milliseconds(150));
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+  int received = 0;
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE(camera_->SoftwareTrigger().ok());
+    auto f = camera_->NextFrame(std::chrono::milliseconds(500));
+    ASSERT_TRUE(f.ok() && f->has_value()) << "trigger " << i;
+    ++received;
+  }
+  EXPECT_EQ(received, 5);
+  auto extra = camera_->NextFrame(std::chrono::milliseconds(100));
+  ASSERT_TRUE(extra.ok());
+  EXPECT_FALSE(extra->has_value());
+  ASSERT_TRUE(camera_->Stop().ok());
+}
+
+TEST_P(Conformance, AFullPoolCountsUnderrunsInsteadOfBlocking) {
+  settings_.buffer_count = 2;
+  ASSERT_TRUE(camera_->Configure(settings_).ok());
+  ASSERT_TRUE(camera_->Start().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // ~12 frames, nobody consuming
+  const std::vector<Frame> frames = Collect(std::chrono::milliseconds(30));
+  ASSERT_TRUE(camera_->Stop().ok());
+  const CameraHealth h = camera_->health();
+  EXPECT_GE(frames.size(), 2u);
+  EXPECT_GE(h.frames_underrun, 7);
+  EXPECT_EQ(h.frames_delivered, static_cast<std::int64_t>(frames.size()));
+}
+
+TEST_P(Conformance, SettingsAreCheckedAndOnlyChangeWhileStopped) {
+  CameraSettings bad = settings_;
+  bad.exposure_us = 50'000;  // longer than a 25 Hz period
+  EXPECT_FALSE(camera_->Configure(bad).ok());
+  bad = settings_;
+  bad.width_px = 0;
+  EXPECT_FALSE(camera_->Configure(bad).ok());
+  ASSERT_TRUE(camera_->Configure(settings_).ok());
+  ASSERT_TRUE(camera_->Start().ok());
+  EXPECT_TRUE(camera_->running());
+  EXPECT_EQ(camera_->Configure(settings_).code(), StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(camera_->Stop().ok());
+  EXPECT_FALSE(camera_->running());
+  // And it starts again.
+  ASSERT_TRUE(camera_->Start().ok());
+  EXPECT_FALSE(Collect(std::chrono::milliseconds(200)).empty());
+  ASSERT_TRUE(camera_->Stop().ok());
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, Conformance, ::testing::Values(Backend{"sim", OpenSim}),
+                         [](const auto& param_info) { return param_info.param.name; });
+
+TEST(SimCamera, RefusesWhatItCannotDo) {
+  auto opened = OpenSim();
+  ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+  CameraSettings other = opened->second;
+  other.width_px = 640;
+  EXPECT_NE(opened->first->Configure(other).message().find("render a take"), std::string::npos);
+  other = opened->second;
+  other.trigger = TriggerMode::kHardware;
+  EXPECT_FALSE(opened->first->Configure(other).ok());
+  EXPECT_FALSE(opened->first->SoftwareTrigger().ok());  // not started
+}
+
+}  // namespace
+}  // namespace ensemble::capture
