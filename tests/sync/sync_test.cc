@@ -222,3 +222,53 @@ TEST(FrameSetAssembler, OptionsAreChecked) {
 
 }  // namespace
 }  // namespace ensemble::sync
+
+#include "sync/trigger_index.h"
+
+namespace ensemble::sync {
+namespace {
+
+// Three cameras with their own clock offsets and drifts, lost frames, latency jitter and spikes,
+// and one camera restarting its counter: every camera numbers every exposure alike.
+TEST(TriggerIndexer, EveryCameraNumbersTheSameExposureAlike) {
+  constexpr std::int64_t kPeriod = 40'000'000;
+  const HostNs epoch(1'765'000'000'000'000'000);
+  TriggerIndexOptions options;
+  options.studio_epoch = epoch;
+  options.period_ns = kPeriod;
+  options.nominal_latency_ns = 12'000'000;
+  std::mt19937 rng(21);
+  std::exponential_distribution<double> jitter(1.0 / 2e6);
+  std::uniform_real_distribution<double> unit(0, 1);
+  const std::int64_t device_offset[3] = {5'000'000'000, 77'000'000'000, 123'000'000};
+  const double drift[3] = {20e-6, -35e-6, 80e-6};
+  int checked = 0;
+  for (int c = 0; c < 3; ++c) {
+    TriggerIndexer indexer(options);
+    std::uint64_t block = 65000 + 100 * c;
+    for (std::int64_t k = 5; k < 3000; ++k) {
+      const bool lost = unit(rng) < 0.02;
+      if (c == 2 && k == 1500) block = 1;  // the camera restarted its counter
+      const std::uint64_t this_block = block;
+      block = block == 65535 ? 1 : block + 1;
+      if (lost) continue;
+      const std::int64_t exposure_host = epoch.ns() + k * kPeriod;
+      FrameMeta meta;
+      meta.camera_frame_id = this_block;
+      meta.device_ns =
+          DeviceNs(device_offset[c] + static_cast<std::int64_t>((k * kPeriod) * (1 + drift[c])));
+      const double spike = unit(rng) < 0.01 ? 30e6 : 0;
+      meta.host_ns =
+          HostNs(exposure_host + 12'000'000 + static_cast<std::int64_t>(jitter(rng) + spike));
+      const auto index = indexer.Assign(meta);
+      ASSERT_TRUE(index.has_value());
+      EXPECT_EQ(index->value(), k) << "camera " << c;
+      ++checked;
+    }
+    EXPECT_LE(indexer.rebases(), c == 2 ? 1 : 0);
+  }
+  EXPECT_GT(checked, 8500);
+}
+
+}  // namespace
+}  // namespace ensemble::sync
