@@ -139,3 +139,41 @@ TEST_F(Cli, SimRenderWritesATakeThatTheTakeToolsRead) {
 
 }  // namespace
 }  // namespace ensemble
+
+namespace ensemble {
+namespace {
+
+TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
+  ASSERT_EQ(
+      Ensemble("sim render --scenario highfive --frames 3 --cameras 3 --width 320 --height 240 "
+               "--no-truth-frames --out " +
+               Path("src"))
+          .exit_code,
+      0);
+  std::string config;
+  ASSERT_EQ(Ensemble("config default --cameras 3 > " + Path("studio.yaml")).exit_code, 0);
+  {
+    std::ifstream in(Path("studio.yaml"));
+    config.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  for (auto [from, to] : {std::pair<std::string, std::string>{"width: 1600", "width: 320"},
+                          {"height: 1200", "height: 240"}}) {
+    for (auto pos = config.find(from); pos != std::string::npos; pos = config.find(from))
+      config.replace(pos, from.size(), to);
+  }
+  std::ofstream(Path("small.yaml")) << config;
+  const CliRun run =
+      Ensemble("capture --config " + Path("small.yaml") + " --duration 1.5 --sim-take " +
+               Path("src") + " --record " + Path("rec"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr(" 0 incomplete"));
+  EXPECT_EQ(Ensemble("take verify " + Path("rec")).exit_code, 0);
+  EXPECT_THAT(Ensemble("take info " + Path("rec")).output, HasSubstr(", 0 incomplete"));
+  // Without a take to play, a sim camera says what to do.
+  const CliRun no_take = Ensemble("capture --config " + Path("small.yaml") + " --duration 1");
+  EXPECT_EQ(no_take.exit_code, 2);
+  EXPECT_THAT(no_take.output, HasSubstr("--sim-take"));
+}
+
+}  // namespace
+}  // namespace ensemble

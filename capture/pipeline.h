@@ -1,0 +1,75 @@
+// The live path of a capture PC, in one process: every camera's frames get their trigger index
+// and go over ZeroMQ to the frame-set assembler, whose sets the recorder appends to a take.
+//
+//   camera threads ──(wire format, ZeroMQ PUSH, never blocking)──► assembler thread ──► take
+//
+// Real-time work never waits: a camera thread that finds the socket full sheds the frame and
+// counts it. Stop() (or the duration running out) stops the cameras, drains what is in flight,
+// flushes the assembler and finalizes the take.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "capture/camera.h"
+#include "core/studio_config.h"
+#include "core/take.h"
+#include "sync/assembler.h"
+
+namespace ensemble::capture {
+
+struct PipelineOptions {
+  StudioOptions studio;
+  std::string frames_endpoint = "inproc://ensemble-frames";
+  std::string record_dir;         // empty: assemble without recording
+  StudioCalibration calibration;  // written with the take when it has cameras
+
+  Status Validate() const;
+};
+
+struct CameraReport {
+  CameraId id;
+  std::string description;
+  CameraHealth health;
+  std::int64_t frames_sent = 0;
+  std::int64_t frames_shed = 0;  // the socket was full
+};
+
+struct PipelineReport {
+  std::vector<CameraReport> cameras;
+  sync::AssemblerStats assembly;
+  std::int64_t frame_sets_recorded = 0;
+  std::vector<double> assembly_latency_ms;  // per set: emission − reception of its last frame
+  std::string take_dir;
+};
+
+class CapturePipeline {
+ public:
+  // Configures every camera with its settings (one per camera, in order).
+  static Result<std::unique_ptr<CapturePipeline>> Create(
+      std::vector<std::unique_ptr<Camera>> cameras, std::vector<CameraSettings> settings,
+      PipelineOptions options);
+  ~CapturePipeline();
+
+  Status Start();
+  // Stops, drains, finalizes the take; returns what happened.
+  Result<PipelineReport> Stop();
+
+ private:
+  CapturePipeline() = default;
+  void CameraLoop(std::size_t index);
+  void TriggerLoop();
+  void AssemblerLoop();
+
+  std::vector<std::unique_ptr<Camera>> cameras_;
+  std::vector<CameraSettings> settings_;
+  PipelineOptions options_;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace ensemble::capture

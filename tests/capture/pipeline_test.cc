@@ -1,0 +1,117 @@
+// The live path end to end on simulated cameras: cameras → trigger index → ZeroMQ → assembly →
+// recorder, checked against what the cameras sent.
+#include "capture/pipeline.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+
+#include <gtest/gtest.h>
+
+#include "simulators/sim_camera.h"
+#include "simulators/studio_sim.h"
+
+namespace ensemble::capture {
+namespace {
+
+namespace fs = std::filesystem;
+
+class PipelineTest : public ::testing::TestWithParam<TriggerMode> {
+ protected:
+  void SetUp() override {
+    base_ = fs::temp_directory_path() / ("ensemble-pipeline-" + std::to_string(::getpid()));
+    fs::remove_all(base_);
+    sim::SimOptions o;
+    o.scenario = "handshake";
+    o.frames = 5;
+    o.rig.camera_count = kCameras;
+    o.rig.width_px = 320;
+    o.rig.height_px = 240;
+    o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
+    ASSERT_TRUE(sim::RenderTakes(o, (base_ / "source").string(), nullptr).ok());
+    source_ = TakeReader::Open((base_ / "source").string()).value();
+  }
+  void TearDown() override { fs::remove_all(base_); }
+
+  static constexpr int kCameras = 4;
+  fs::path base_;
+  std::shared_ptr<const TakeReader> source_;
+};
+
+TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
+  std::vector<std::unique_ptr<Camera>> cameras;
+  std::vector<CameraSettings> settings;
+  for (int c = 0; c < kCameras; ++c) {
+    sim::SimCameraClock clock;
+    clock.offset_ns = 1'000'000'000LL * (c + 1);  // every camera's clock differs
+    clock.drift_ppm = 10.0 * c - 15.0;
+    const CameraId id(static_cast<std::uint16_t>(c));
+    cameras.push_back(sim::SimCamera::Open(source_, id, id, clock).value());
+    CameraSettings s;
+    s.width_px = 320;
+    s.height_px = 240;
+    s.trigger = GetParam();
+    settings.push_back(s);
+  }
+  PipelineOptions options;
+  options.studio.trigger = GetParam();
+  options.record_dir = (base_ / "recorded").string();
+  options.frames_endpoint = "inproc://pipeline-test";
+  auto pipeline = CapturePipeline::Create(std::move(cameras), settings, options).value();
+  ASSERT_TRUE(pipeline->Start().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+  const auto report = pipeline->Stop();
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+
+  EXPECT_GE(report->assembly.complete_sets, 40);
+  EXPECT_EQ(report->assembly.incomplete_sets, 0);
+  EXPECT_EQ(report->assembly.late_frames + report->assembly.foreign_frames +
+                report->assembly.duplicate_frames,
+            0);
+  for (const CameraReport& c : report->cameras) {
+    EXPECT_EQ(c.frames_shed, 0);
+    EXPECT_EQ(c.health.frames_underrun, 0);
+  }
+  auto take = TakeReader::Open(options.record_dir).value();
+  const TakeManifest& m = take->manifest();
+  EXPECT_TRUE(m.finalized);
+  EXPECT_EQ(m.frame_count, report->assembly.complete_sets);
+  for (const TakeCamera& camera : m.cameras) {
+    EXPECT_EQ(camera.frames, m.frame_count) << ToString(camera.id);
+    EXPECT_TRUE(camera.missing.empty()) << ToString(camera.id);
+    // Each camera played its source frames in a cycle: the recording holds them bit-exactly and
+    // in order, without a gap.
+    int source_index = -1;
+    for (std::int64_t f = 0; f < m.frame_count; ++f) {
+      const Frame recorded = take->Read(camera.id, FrameIndex(f)).value();
+      if (source_index < 0) {
+        for (int k = 0; k < 5 && source_index < 0; ++k) {
+          if (source_->Read(camera.id, FrameIndex(k)).value().image.bytes() ==
+              recorded.image.bytes())
+            source_index = k;
+        }
+        ASSERT_GE(source_index, 0) << "recorded pixels are not what the camera sent";
+      } else {
+        source_index = (source_index + 1) % 5;
+        ASSERT_EQ(recorded.image.bytes(),
+                  source_->Read(camera.id, FrameIndex(source_index)).value().image.bytes())
+            << ToString(camera.id) << " frame " << f;
+      }
+      EXPECT_EQ(recorded.meta.trigger_index.value() -
+                    take->Read(camera.id, FrameIndex(0)).value().meta.trigger_index.value(),
+                f);
+    }
+  }
+  EXPECT_EQ(VerifyTake(options.record_dir).value().bad_records, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Triggers, PipelineTest,
+                         ::testing::Values(TriggerMode::kFreeRun, TriggerMode::kSoftware),
+                         [](const auto& param_info) {
+                           return param_info.param == TriggerMode::kFreeRun
+                                      ? std::string("FreeRun")
+                                      : std::string("Software");
+                         });
+
+}  // namespace
+}  // namespace ensemble::capture
