@@ -6,16 +6,19 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "capture/pipeline.h"
 #include "core/calibration_io.h"
 #include "core/studio_config.h"
 #include "core/take.h"
 #include "core/time.h"
 #include "core/transport.h"
 #include "core/wire.h"
+#include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 
 namespace ensemble::apps {
@@ -160,6 +163,52 @@ Result<nlohmann::json> StageTransport(const std::string& take) {
   return nlohmann::json{{"frames", cameras}, {"bytes", bytes}, {"mb_per_s", bytes / 1e6 / seconds}};
 }
 
+// Stage: the live path. Simulated cameras play the first take at the studio rate through
+// trigger indexing, ZeroMQ, frame-set assembly and the recorder into a new take.
+Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::string& source,
+                                    const std::filesystem::path& out) {
+  ENSEMBLE_ASSIGN_OR_RETURN(auto reader, TakeReader::Open(source));
+  std::shared_ptr<const TakeReader> take(std::move(reader));
+  std::vector<std::unique_ptr<capture::Camera>> cameras;
+  std::vector<capture::CameraSettings> settings;
+  for (const CameraConfig& c : config.cameras) {
+    ENSEMBLE_ASSIGN_OR_RETURN(auto camera, sim::SimCamera::Open(take, c.id, c.id));
+    cameras.push_back(std::move(camera));
+    settings.push_back(capture::CameraSettings::FromConfig(c, config.studio));
+  }
+  capture::PipelineOptions options;
+  options.studio = config.studio;
+  options.frames_endpoint = "inproc://demo-capture";
+  options.record_dir = (out / "takes" / "captured").string();
+  std::error_code ec;
+  std::filesystem::remove_all(options.record_dir, ec);  // the demo's own output from an earlier run
+  ENSEMBLE_ASSIGN_OR_RETURN(options.calibration, take->ReadCalibration());
+  ENSEMBLE_ASSIGN_OR_RETURN(
+      auto pipeline, capture::CapturePipeline::Create(std::move(cameras), settings, options));
+  ENSEMBLE_RETURN_IF_ERROR(pipeline->Start());
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ENSEMBLE_ASSIGN_OR_RETURN(const capture::PipelineReport report, pipeline->Stop());
+  ENSEMBLE_ASSIGN_OR_RETURN(const TakeScanReport verified, VerifyTake(report.take_dir));
+  std::int64_t shed = 0, underruns = 0;
+  for (const auto& c : report.cameras) {
+    shed += c.frames_shed;
+    underruns += c.health.frames_underrun;
+  }
+  std::cout << "      " << report.assembly.complete_sets << " complete and "
+            << report.assembly.incomplete_sets << " incomplete frame sets from "
+            << report.cameras.size() << " simulated cameras, " << shed << " frames shed, "
+            << underruns << " underruns; recorded to " << report.take_dir << ", "
+            << verified.records << " frames, checksums OK\n";
+  if (report.assembly.incomplete_sets != 0 || verified.bad_records != 0) {
+    return DataLoss("the live capture lost frames or recorded damaged ones");
+  }
+  return nlohmann::json{{"take", report.take_dir},
+                        {"complete_sets", report.assembly.complete_sets},
+                        {"incomplete_sets", report.assembly.incomplete_sets},
+                        {"frames_shed", shed},
+                        {"underruns", underruns}};
+}
+
 int RunDemo(const DemoOptions& options) {
   const std::filesystem::path out(options.out_dir);
   std::error_code ec;
@@ -168,7 +217,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 4;
+  constexpr int kStages = 5;
   nlohmann::json summary;
   Stage(1, kStages, "studio config");
   auto config = StageConfig(options, out);
@@ -190,7 +239,15 @@ int RunDemo(const DemoOptions& options) {
     return kExitFailure;
   }
   summary["verify"] = *verified;
-  Stage(4, kStages, "frame transport (wire format over ZeroMQ)");
+  Stage(4, kStages,
+        "live capture: simulated cameras -> trigger index -> ZeroMQ -> assembly -> recorder");
+  auto captured = StageCapture(*config, takes->front(), out);
+  if (!captured.ok()) {
+    std::cerr << "ensemble demo: capture: " << captured.status().ToString() << "\n";
+    return kExitFailure;
+  }
+  summary["capture"] = *captured;
+  Stage(5, kStages, "frame transport (wire format over ZeroMQ)");
   auto transport = StageTransport(takes->front());
   if (!transport.ok()) {
     std::cerr << "ensemble demo: transport: " << transport.status().ToString() << "\n";
