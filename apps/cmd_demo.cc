@@ -210,6 +210,11 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
 }
 
 int RunDemo(const DemoOptions& options) {
+  if (sim::FindScenario(options.scenario) == nullptr) {
+    std::cerr << "ensemble demo: unknown scenario '" << options.scenario
+              << "'; known: " << sim::ScenarioNames() << "\n";
+    return kExitUsage;
+  }
   const std::filesystem::path out(options.out_dir);
   std::error_code ec;
   std::filesystem::create_directories(out, ec);
@@ -218,42 +223,39 @@ int RunDemo(const DemoOptions& options) {
     return kExitFailure;
   }
   constexpr int kStages = 5;
+  int stage = 0;
   nlohmann::json summary;
-  Stage(1, kStages, "studio config");
+  // Runs one stage: its title, its result into the summary under `key`, or the failure.
+  auto run = [&](const std::string& title, const char* key, auto&& fn) -> bool {
+    Stage(++stage, kStages, title);
+    auto result = fn();
+    if (!result.ok()) {
+      std::cerr << "ensemble demo: " << key << ": " << result.status().ToString() << "\n";
+      return false;
+    }
+    summary[key] = *result;
+    return true;
+  };
+  Stage(++stage, kStages, "studio config");
   auto config = StageConfig(options, out);
   if (!config.ok()) {
     std::cerr << "ensemble demo: " << config.status().message() << "\n";
     return kExitUsage;
   }
-  Stage(2, kStages, "simulated studio: '" + options.scenario + "', each actor captured separately");
-  auto takes = StageSimulate(options, *config, out);
-  if (!takes.ok()) {
-    std::cerr << "ensemble demo: simulate: " << takes.status().ToString() << "\n";
-    return kExitFailure;
-  }
-  summary["takes"] = *takes;
-  Stage(3, kStages, "takes verified: checksums, calibration, camera model");
-  auto verified = StageVerify(*takes);
-  if (!verified.ok()) {
-    std::cerr << "ensemble demo: verify: " << verified.status().ToString() << "\n";
-    return kExitFailure;
-  }
-  summary["verify"] = *verified;
-  Stage(4, kStages,
-        "live capture: simulated cameras -> trigger index -> ZeroMQ -> assembly -> recorder");
-  auto captured = StageCapture(*config, takes->front(), out);
-  if (!captured.ok()) {
-    std::cerr << "ensemble demo: capture: " << captured.status().ToString() << "\n";
-    return kExitFailure;
-  }
-  summary["capture"] = *captured;
-  Stage(5, kStages, "frame transport (wire format over ZeroMQ)");
-  auto transport = StageTransport(takes->front());
-  if (!transport.ok()) {
-    std::cerr << "ensemble demo: transport: " << transport.status().ToString() << "\n";
-    return kExitFailure;
-  }
-  summary["transport"] = *transport;
+  std::vector<std::string> takes;
+  const bool passed =
+      run("simulated studio: '" + options.scenario + "', each actor captured separately", "takes",
+          [&]() -> Result<std::vector<std::string>> {
+            ENSEMBLE_ASSIGN_OR_RETURN(takes, StageSimulate(options, *config, out));
+            return takes;
+          }) &&
+      run("takes verified: checksums, calibration, camera model", "verify",
+          [&] { return StageVerify(takes); }) &&
+      run("live capture: simulated cameras -> trigger index -> ZeroMQ -> assembly -> recorder",
+          "capture", [&] { return StageCapture(*config, takes.front(), out); }) &&
+      run("frame transport (wire format over ZeroMQ)", "transport",
+          [&] { return StageTransport(takes.front()); });
+  if (!passed) return kExitFailure;
   std::ofstream((out / "demo.json").string()) << summary.dump(2) << "\n";
   std::cout << "demo: all stages passed; summary in " << (out / "demo.json").string() << "\n";
   return kExitOk;
