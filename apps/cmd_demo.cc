@@ -210,10 +210,10 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
 }
 
 int RunDemo(const DemoOptions& options) {
-  if (sim::FindScenario(options.scenario) == nullptr) {
-    std::cerr << "ensemble demo: unknown scenario '" << options.scenario
-              << "'; known: " << sim::ScenarioNames() << "\n";
-    return kExitUsage;
+  const sim::Scenario* scenario = sim::FindScenario(options.scenario);
+  if (scenario == nullptr || scenario->kind != sim::SceneKind::kInteraction) {
+    std::cerr << "ensemble demo: '" << options.scenario
+              << "' is not a two-actor scenario; use handshake, highfive, chambara or kungfu\n";
   }
   const std::filesystem::path out(options.out_dir);
   std::error_code ec;
