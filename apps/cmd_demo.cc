@@ -214,6 +214,7 @@ int RunDemo(const DemoOptions& options) {
   if (scenario == nullptr || scenario->kind != sim::SceneKind::kInteraction) {
     std::cerr << "ensemble demo: '" << options.scenario
               << "' is not a two-actor scenario; use handshake, highfive, chambara or kungfu\n";
+    return kExitUsage;
   }
   const std::filesystem::path out(options.out_dir);
   std::error_code ec;
