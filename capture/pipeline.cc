@@ -176,9 +176,10 @@ void CapturePipeline::CameraLoop(std::size_t i) {
     while (trigger->value() > seen &&
            !impl.last_trigger_sent.compare_exchange_weak(seen, trigger->value())) {
     }
-    const Status sent =
-        SendMessage(impl.push[i], wire::EncodeFrameMetadata(frame), frame.image.bytes(),
-                    /*dont_wait=*/true);
+    // The pixels move into the ZeroMQ message: no copy on the real-time path.
+    const std::vector<std::uint8_t> metadata = wire::EncodeFrameMetadata(frame);
+    const Status sent = SendMessage(impl.push[i], metadata, std::move(frame.image).ReleaseBytes(),
+                                    /*dont_wait=*/true);
     ++(sent.ok() ? report.frames_sent : report.frames_shed);
   }
 }

@@ -59,6 +59,11 @@ class Image {
   std::uint8_t* data() { return data_.data(); }
   const std::uint8_t* data() const { return data_.data(); }
   const std::vector<std::uint8_t>& bytes() const { return data_; }
+  // Hands the pixel buffer over (for zero-copy sends); the image is left empty.
+  std::vector<std::uint8_t> ReleaseBytes() && {
+    width_px_ = height_px_ = 0;
+    return std::move(data_);
+  }
   std::uint8_t* row(int y) { return data_.data() + y * stride_bytes(); }
   const std::uint8_t* row(int y) const { return data_.data() + y * stride_bytes(); }
 

@@ -22,6 +22,27 @@ Status SendMessage(zmq::socket_t& socket, std::span<const std::uint8_t> metadata
   return Status::Ok();
 }
 
+Status SendMessage(zmq::socket_t& socket, std::span<const std::uint8_t> metadata,
+                   std::vector<std::uint8_t>&& payload, bool dont_wait) {
+  const zmq::send_flags wait = dont_wait ? zmq::send_flags::dontwait : zmq::send_flags::none;
+  auto* owned = new std::vector<std::uint8_t>(std::move(payload));
+  zmq::message_t payload_part(
+      owned->data(), owned->size(),
+      [](void*, void* hint) { delete static_cast<std::vector<std::uint8_t>*>(hint); }, owned);
+  try {
+    if (!socket.send(zmq::const_buffer(metadata.data(), metadata.size()),
+                     wait | zmq::send_flags::sndmore)) {
+      return Unavailable("send queue is full (the receiver is not keeping up)");
+    }
+    if (!socket.send(payload_part, zmq::send_flags::none)) {
+      return Internal("ZeroMQ refused the payload part after accepting the metadata part");
+    }
+  } catch (const zmq::error_t& e) {
+    return Unavailable(std::string("ZeroMQ send failed: ") + e.what());
+  }
+  return Status::Ok();
+}
+
 Result<std::optional<ReceivedMessage>> ReceiveMessage(zmq::socket_t& socket,
                                                       std::chrono::milliseconds timeout) {
   try {

@@ -33,6 +33,11 @@ inline Status SendMessage(zmq::socket_t& socket, const wire::EncodedMessage& mes
   return SendMessage(socket, message.metadata, message.payload, dont_wait);
 }
 
+// The same, taking the payload over instead of copying it: ZeroMQ frees it once sent (or when
+// the send fails).
+Status SendMessage(zmq::socket_t& socket, std::span<const std::uint8_t> metadata,
+                   std::vector<std::uint8_t>&& payload, bool dont_wait = false);
+
 // Waits up to `timeout` for one message; nullopt on timeout. A message that is not exactly two
 // parts is consumed whole and returned as an error.
 Result<std::optional<ReceivedMessage>> ReceiveMessage(zmq::socket_t& socket,

@@ -12,8 +12,7 @@ TriggerIndexer::TriggerIndexer(TriggerIndexOptions options)
 std::int64_t TriggerIndexer::IndexFromTime(const FrameMeta& meta) const {
   // Exposure start on the host clock: from the clock model, else arrival minus the latency.
   const std::int64_t exposure_host_ns =
-      clock_.ready() ? clock_.HostFromDevice(meta.device_ns).ns() - options_.nominal_latency_ns
-                     : meta.host_ns.ns() - options_.nominal_latency_ns;
+      clock_.HostFromDevice(meta.device_ns).ns() - options_.nominal_latency_ns;
   const double periods = static_cast<double>(exposure_host_ns - options_.studio_epoch.ns()) /
                          static_cast<double>(options_.period_ns);
   return static_cast<std::int64_t>(std::llround(periods));
@@ -28,12 +27,15 @@ std::optional<TriggerIndex> TriggerIndexer::Assign(const FrameMeta& meta) {
   const auto id = ids_.Push(meta.camera_frame_id, expected_advance);
   if (!id) return std::nullopt;
   last_device_ns_ = meta.device_ns.ns();
-  // The clock model's latency floor is its own: compare it before feeding the new sample.
+  if (!clock_.ready()) {
+    // Warm-up: a camera's first frames only train its clock model; arrival times alone are too
+    // jittery (a busy host) to place frames on the studio's time line.
+    clock_.Add(meta.device_ns, meta.host_ns);
+    return std::nullopt;
+  }
   const std::int64_t from_time = IndexFromTime(meta);
-  // Before the clock model has samples the arrival time is too jittery to overrule the counter;
-  // after, a disagreement means frames were lost without a trace in the ids (or a restart).
-  const bool disagree = base_ && *base_ + id->count != from_time;
-  if (!base_ || id->restarted || (disagree && clock_.ready())) {
+  // A disagreement means frames were lost without a trace in the ids (or a restart).
+  if (!base_ || id->restarted || *base_ + id->count != from_time) {
     if (base_) ++rebases_;
     base_ = from_time - id->count;
   }

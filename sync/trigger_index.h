@@ -17,8 +17,7 @@ struct TriggerIndexOptions {
   std::int64_t period_ns = 40'000'000;  // 25 Hz
   int frame_id_bits = 16;               // GigE Vision 1.x block ids
   bool frame_id_zero_is_invalid = true;
-  // Host-clock time from exposure start to the end of reception at the smallest latency; used
-  // until the clock model has samples.
+  // Host-clock time from exposure start to the end of reception at the smallest latency.
   std::int64_t nominal_latency_ns = 0;
 };
 
@@ -27,7 +26,8 @@ class TriggerIndexer {
   explicit TriggerIndexer(TriggerIndexOptions options);
 
   // The trigger index of `meta` (device_ns, host_ns, camera_frame_id read), or nullopt for a
-  // duplicate or reordered frame. Also feeds the clock model.
+  // duplicate or reordered frame, and for the camera's first frames (ClockModelOptions::
+  // min_samples), which only train its clock model. Also feeds the clock model.
   std::optional<TriggerIndex> Assign(const FrameMeta& meta);
 
   const ClockModel& clock() const { return clock_; }

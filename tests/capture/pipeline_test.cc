@@ -55,6 +55,9 @@ TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
   }
   PipelineOptions options;
   options.studio.trigger = GetParam();
+  // What is tested is that nothing is lost or mixed; CI runs tests in parallel on two cores, so
+  // a set may wait 250 ms for its last frame (latency is measured in bench/, not here).
+  options.studio.assembly_deadline_ms = 250;
   options.record_dir = (base_ / "recorded").string();
   options.frames_endpoint = "inproc://pipeline-test";
   auto pipeline = CapturePipeline::Create(std::move(cameras), settings, options).value();

@@ -167,3 +167,28 @@ TEST(Transport, FrameTravelsOverZeroMqInproc) {
 
 }  // namespace
 }  // namespace ensemble
+
+namespace ensemble {
+namespace {
+
+TEST(Transport, TakingThePayloadOverSendsTheSameBytes) {
+  zmq::context_t context(1);
+  zmq::socket_t push(context, zmq::socket_type::push);
+  zmq::socket_t pull(context, zmq::socket_type::pull);
+  pull.bind("inproc://wire-test-owned");
+  push.connect("inproc://wire-test-owned");
+  Frame frame = MakeFrame(64, 32, PixelFormat::kMono8, 9);
+  const std::vector<std::uint8_t> expected = frame.image.bytes();
+  const std::vector<std::uint8_t> metadata = wire::EncodeFrameMetadata(frame);
+  ASSERT_TRUE(SendMessage(push, metadata, std::move(frame.image).ReleaseBytes()).ok());
+  EXPECT_TRUE(frame.image.empty());
+  const auto received = ReceiveMessage(pull, std::chrono::milliseconds(2000));
+  ASSERT_TRUE(received.ok() && received->has_value());
+  const auto decoded =
+      wire::DecodeFrame((*received)->metadata_bytes(), (*received)->payload_bytes());
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  EXPECT_EQ(decoded->image.bytes(), expected);
+}
+
+}  // namespace
+}  // namespace ensemble

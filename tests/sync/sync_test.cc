@@ -261,6 +261,11 @@ TEST(TriggerIndexer, EveryCameraNumbersTheSameExposureAlike) {
       meta.host_ns =
           HostNs(exposure_host + 12'000'000 + static_cast<std::int64_t>(jitter(rng) + spike));
       const auto index = indexer.Assign(meta);
+      if (!indexer.clock().ready() ||
+          indexer.clock().sample_count() <= ClockModelOptions().min_samples) {
+        EXPECT_FALSE(index.has_value());  // warm-up: the first frames train the clock model
+        continue;
+      }
       ASSERT_TRUE(index.has_value());
       EXPECT_EQ(index->value(), k) << "camera " << c;
       ++checked;
