@@ -2,7 +2,10 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/imgcodecs.hpp>
