@@ -92,7 +92,7 @@ Status SimCamera::SoftwareTrigger() {
       return FailedPrecondition(ToString(id_) + " is not configured for software triggers");
     }
     if (pending_triggers_ > 0) {
-      ++health_.triggers_missed;  // still exposing the previous one
+      ++health_.triggers_missed;  // the previous trigger has not started its exposure yet
       return Status::Ok();
     }
     ++pending_triggers_;
@@ -110,6 +110,7 @@ void SimCamera::Run() {
     if (settings_.trigger == TriggerMode::kSoftware) {
       wake_.wait(lock, [&] { return stop_ || pending_triggers_ > 0; });
       if (stop_) break;
+      pending_triggers_ = 0;  // consumed as the exposure starts; the next one may come now
     } else {
       next += period;
       if (wake_.wait_until(lock, next, [&] { return stop_; })) break;
@@ -119,7 +120,6 @@ void SimCamera::Run() {
     lock.unlock();
     Expose(exposure_start);
     lock.lock();
-    pending_triggers_ = 0;
   }
 }
 

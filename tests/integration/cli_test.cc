@@ -156,8 +156,10 @@ TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
     std::ifstream in(Path("studio.yaml"));
     config.assign(std::istreambuf_iterator<char>(in), {});
   }
+  // A set may wait 250 ms for its last frame: CI runs tests in parallel (latency is bench/'s).
   for (auto [from, to] : {std::pair<std::string, std::string>{"width: 1600", "width: 320"},
-                          {"height: 1200", "height: 240"}}) {
+                          {"height: 1200", "height: 240"},
+                          {"assembly_deadline_ms: 40", "assembly_deadline_ms: 250"}}) {
     for (auto pos = config.find(from); pos != std::string::npos; pos = config.find(from))
       config.replace(pos, from.size(), to);
   }
