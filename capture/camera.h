@@ -37,6 +37,7 @@ struct CameraHealth {
   std::int64_t frames_underrun = 0;   // dropped: the pool was full
   std::int64_t frames_damaged = 0;    // delivered with a status other than ok
   std::int64_t triggers_missed = 0;   // software triggers that found the camera busy
+  std::int64_t disconnects = 0;       // times the device was reported gone
 };
 
 class Camera {
@@ -61,6 +62,12 @@ class Camera {
   virtual Status SoftwareTrigger() = 0;
 
   virtual CameraHealth health() const = 0;
+
+  // After NextFrame reported the device gone: connects to the same device again, keeping the
+  // settings; the camera is stopped afterwards. An error means it is still away.
+  virtual Status Reopen() {
+    return Status(StatusCode::kUnimplemented, description() + " cannot be re-opened");
+  }
 };
 
 }  // namespace ensemble::capture

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <mutex>
 
@@ -16,19 +17,41 @@ namespace ensemble::capture {
 Status PipelineOptions::Validate() const {
   if (!(studio.fps > 0 && studio.fps <= 1000))
     return InvalidArgument("studio fps must be in (0, 1000]");
-  if (frames_endpoint.rfind("inproc://", 0) != 0 && frames_endpoint.rfind("ipc://", 0) != 0 &&
-      frames_endpoint.rfind("tcp://", 0) != 0) {
+  auto is_endpoint = [](const std::string& e) {
+    return e.rfind("inproc://", 0) == 0 || e.rfind("ipc://", 0) == 0 || e.rfind("tcp://", 0) == 0;
+  };
+  if (!is_endpoint(frames_endpoint))
     return InvalidArgument("frames endpoint '" + frames_endpoint + "' is not a ZeroMQ endpoint");
-  }
+  if (!health_endpoint.empty() && !is_endpoint(health_endpoint))
+    return InvalidArgument("health endpoint '" + health_endpoint + "' is not a ZeroMQ endpoint");
+  if (health_interval.count() < 10 || reopen_interval.count() < 10)
+    return InvalidArgument("health and re-open intervals must be ≥ 10 ms");
   return Status::Ok();
 }
+
+// What a camera thread counts, read by the assembler thread for the health.
+struct CameraCounters {
+  std::atomic<std::int64_t> sent{0}, shed{0};
+  std::atomic<bool> connected{true};
+};
 
 struct CapturePipeline::Impl {
   zmq::context_t context{1};
   zmq::socket_t pull{context, zmq::socket_type::pull};
+  zmq::socket_t health_pub{context, zmq::socket_type::pub};
+  bool publishing = false;
   std::vector<zmq::socket_t> push;  // one per camera thread: sockets are not thread-safe
+  sync::TriggerIndexOptions indexing;
   std::vector<sync::TriggerIndexer> indexers;
   std::vector<CameraReport> reports;
+  std::unique_ptr<CameraCounters[]> counters;
+  // Health, kept by the assembler thread.
+  std::atomic<bool> health_dirty{false};
+  std::chrono::steady_clock::time_point started_at, last_health;
+  std::vector<std::int64_t> sent_at_last_health;
+  std::deque<double> recent_latency_ms;
+  mutable std::mutex health_mutex;
+  StudioHealth health;
   std::unique_ptr<sync::FrameSetAssembler> assembler;
   std::unique_ptr<TakeWriter> writer;
   std::atomic<bool> stop_trigger{false}, stop_assembler{false};
@@ -80,27 +103,43 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
                            options.calibration.cameras.empty() ? nullptr : &options.calibration));
     impl.report.take_dir = options.record_dir;
   }
-  impl.assembler = std::make_unique<sync::FrameSetAssembler>(assembly, [&impl](
-                                                                           sync::FrameSet&& set) {
-    // From the reception of the set's last frame (by its camera thread) to the set's emission.
-    std::int64_t last_received = set.last_member_host_ns.ns();
-    for (const Frame& f : set.frames) last_received = std::max(last_received, f.meta.host_ns.ns());
-    impl.report.assembly_latency_ms.push_back((set.emitted_host_ns.ns() - last_received) * 1e-6);
-    if (!impl.writer || !impl.record_status.ok()) return;
-    if (!impl.first_trigger) impl.first_trigger = set.meta.trigger_index.value();
-    const FrameIndex index(set.meta.trigger_index.value() - *impl.first_trigger);
-    for (const Frame& frame : set.frames) {
-      Status s = impl.writer->Append(index, frame);
-      if (!s.ok()) impl.record_status = s;
-    }
-    ++impl.report.frame_sets_recorded;
-  });
+  impl.assembler =
+      std::make_unique<sync::FrameSetAssembler>(assembly, [&impl](sync::FrameSet&& set) {
+        // From the reception of the set's last frame (by its camera thread) to the set's emission.
+        std::int64_t last_received = set.last_member_host_ns.ns();
+        for (const Frame& f : set.frames)
+          last_received = std::max(last_received, f.meta.host_ns.ns());
+        const double latency_ms = (set.emitted_host_ns.ns() - last_received) * 1e-6;
+        impl.report.assembly_latency_ms.push_back(latency_ms);
+        impl.recent_latency_ms.push_back(latency_ms);
+        if (impl.recent_latency_ms.size() > 500) impl.recent_latency_ms.pop_front();
+        if (!impl.writer || !impl.record_status.ok()) return;
+        if (!impl.first_trigger) impl.first_trigger = set.meta.trigger_index.value();
+        const FrameIndex index(set.meta.trigger_index.value() - *impl.first_trigger);
+        for (const Frame& frame : set.frames) {
+          Status s = impl.writer->Append(index, frame);
+          if (!s.ok()) impl.record_status = s;
+        }
+        ++impl.report.frame_sets_recorded;
+      });
   try {
     impl.pull.set(zmq::sockopt::rcvhwm, 4000);
     impl.pull.bind(options.frames_endpoint);
   } catch (const zmq::error_t& e) {
     return Unavailable("cannot bind '" + options.frames_endpoint + "': " + e.what());
   }
+  if (!options.health_endpoint.empty()) {
+    try {
+      impl.health_pub.set(zmq::sockopt::linger, 0);
+      impl.health_pub.bind(options.health_endpoint);
+      impl.publishing = true;
+    } catch (const zmq::error_t& e) {
+      return Unavailable("cannot bind the health endpoint '" + options.health_endpoint +
+                         "': " + e.what() + " (is another capture running?)");
+    }
+  }
+  impl.counters = std::make_unique<CameraCounters[]>(cameras.size());
+  impl.sent_at_last_health.assign(cameras.size(), 0);
   p->cameras_ = std::move(cameras);
   p->settings_ = std::move(settings);
   p->options_ = std::move(options);
@@ -114,7 +153,7 @@ CapturePipeline::~CapturePipeline() {
 Status CapturePipeline::Start() {
   Impl& impl = *impl_;
   if (impl.started) return FailedPrecondition("the capture is already running");
-  sync::TriggerIndexOptions indexing;
+  sync::TriggerIndexOptions& indexing = impl.indexing;
   indexing.period_ns = static_cast<std::int64_t>(std::llround(1e9 / options_.studio.fps));
   // Trigger 0 is one period from now, when the cameras (started just below) and the software
   // trigger expose first. Free-running cameras of other phases round to the nearest trigger.
@@ -127,6 +166,8 @@ Status CapturePipeline::Start() {
   }
   for (auto& camera : cameras_) ENSEMBLE_RETURN_IF_ERROR(camera->Start());
   impl.started = true;
+  impl.started_at = impl.last_health = std::chrono::steady_clock::now();
+  UpdateHealth();
   impl.assembler_thread = std::thread([this] { AssemblerLoop(); });
   for (std::size_t i = 0; i < cameras_.size(); ++i)
     impl.camera_threads.emplace_back([this, i] { CameraLoop(i); });
@@ -142,22 +183,44 @@ void CapturePipeline::TriggerLoop() {
   while (!impl_->stop_trigger) {
     next += period;
     std::this_thread::sleep_until(next);
-    for (auto& camera : cameras_) (void)camera->SoftwareTrigger();
+    for (std::size_t i = 0; i < cameras_.size(); ++i) {
+      if (impl_->counters[i].connected) (void)cameras_[i]->SoftwareTrigger();
+    }
   }
 }
 
 void CapturePipeline::CameraLoop(std::size_t i) {
   Impl& impl = *impl_;
   Camera& camera = *cameras_[i];
-  CameraReport& report = impl.reports[i];
+  CameraCounters& counters = impl.counters[i];
   auto idle_since = std::chrono::steady_clock::now();
+  auto next_reopen = idle_since;
   while (true) {
     auto next = camera.NextFrame(std::chrono::milliseconds(20));
     const bool stopping = impl.cutoff.load() != std::numeric_limits<std::int64_t>::max();
     if (!next.ok()) {
-      log::Get("capture")->warn("{}: {}", ToString(camera.id()), next.status().message());
       if (stopping) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      const auto now = std::chrono::steady_clock::now();
+      if (counters.connected.exchange(false)) {
+        log::Get("capture")->error("{}; re-opening it every {} ms, the other cameras go on",
+                                   next.status().message(), options_.reopen_interval.count());
+        impl.health_dirty = true;
+        next_reopen = now;
+      }
+      if (now < next_reopen) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        continue;
+      }
+      if (const Status s = ReopenCamera(i); s.ok()) {
+        // Its counter and clock restarted: number its frames afresh, from the clock.
+        impl.indexers[i] = sync::TriggerIndexer(impl.indexing);
+        counters.connected = true;
+        impl.health_dirty = true;
+        log::Get("capture")->info("{}: re-opened ({})", ToString(camera.id()),
+                                  camera.description());
+      } else {
+        next_reopen = std::chrono::steady_clock::now() + options_.reopen_interval;
+      }
       continue;
     }
     if (!next->has_value()) {
@@ -180,8 +243,63 @@ void CapturePipeline::CameraLoop(std::size_t i) {
     const std::vector<std::uint8_t> metadata = wire::EncodeFrameMetadata(frame);
     const Status sent = SendMessage(impl.push[i], metadata, std::move(frame.image).ReleaseBytes(),
                                     /*dont_wait=*/true);
-    ++(sent.ok() ? report.frames_sent : report.frames_shed);
+    ++(sent.ok() ? counters.sent : counters.shed);
   }
+}
+
+Status CapturePipeline::ReopenCamera(std::size_t i) {
+  Camera& camera = *cameras_[i];
+  ENSEMBLE_RETURN_IF_ERROR(camera.Reopen());
+  ENSEMBLE_RETURN_IF_ERROR(camera.Configure(settings_[i]));
+  return camera.Start();
+}
+
+void CapturePipeline::UpdateHealth() {
+  Impl& impl = *impl_;
+  const auto now = std::chrono::steady_clock::now();
+  const double interval_s = std::chrono::duration<double>(now - impl.last_health).count();
+  StudioHealth h;
+  h.host_ns = HostNow().ns();
+  h.uptime_s = std::chrono::duration<double>(now - impl.started_at).count();
+  const sync::AssemblerStats& stats = impl.assembler->stats();
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    const CameraCounters& counters = impl.counters[i];
+    const CameraHealth camera = cameras_[i]->health();
+    CameraStatus c;
+    c.id = cameras_[i]->id();
+    c.description = impl.reports[i].description;
+    c.connected = counters.connected;
+    c.frames_sent = counters.sent;
+    c.frames_shed = counters.shed;
+    c.fps = interval_s > 0 ? (c.frames_sent - impl.sent_at_last_health[i]) / interval_s : 0;
+    impl.sent_at_last_health[i] = c.frames_sent;
+    c.frames_damaged = camera.frames_damaged;
+    c.frames_underrun = camera.frames_underrun;
+    c.disconnects = camera.disconnects;
+    const auto missing = stats.missing_per_camera.find(c.id);
+    c.frames_missing = missing == stats.missing_per_camera.end() ? 0 : missing->second;
+    h.cameras.push_back(std::move(c));
+  }
+  h.complete_sets = stats.complete_sets;
+  h.incomplete_sets = stats.incomplete_sets;
+  std::vector<double> latency(impl.recent_latency_ms.begin(), impl.recent_latency_ms.end());
+  std::sort(latency.begin(), latency.end());
+  if (!latency.empty()) {
+    h.latency_p50_ms = latency[latency.size() / 2];
+    h.latency_p99_ms = latency[static_cast<std::size_t>(0.99 * (latency.size() - 1))];
+  }
+  h.frame_sets_recorded = impl.report.frame_sets_recorded;
+  h.take_dir = impl.report.take_dir;
+  impl.last_health = now;
+  if (impl.publishing)
+    (void)SendMessage(impl.health_pub, wire::EncodeJson("health", ToJson(h)), /*dont_wait=*/true);
+  std::lock_guard lock(impl.health_mutex);
+  impl.health = std::move(h);
+}
+
+StudioHealth CapturePipeline::Health() const {
+  std::lock_guard lock(impl_->health_mutex);
+  return impl_->health;
 }
 
 void CapturePipeline::AssemblerLoop() {
@@ -199,9 +317,14 @@ void CapturePipeline::AssemblerLoop() {
       continue;
     }
     impl.assembler->Poll(now);
+    if (impl.health_dirty.exchange(false) ||
+        std::chrono::steady_clock::now() - impl.last_health >= options_.health_interval) {
+      UpdateHealth();
+    }
     if (impl.stop_assembler) break;  // the cameras are joined and the socket is drained
   }
   impl.assembler->Flush(HostNow());
+  UpdateHealth();
 }
 
 Result<PipelineReport> CapturePipeline::Stop() {
@@ -215,7 +338,12 @@ Result<PipelineReport> CapturePipeline::Stop() {
   impl.stop_assembler = true;
   impl.assembler_thread.join();
   impl.started = false;
-  for (std::size_t i = 0; i < cameras_.size(); ++i) impl.reports[i].health = cameras_[i]->health();
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    impl.reports[i].health = cameras_[i]->health();
+    impl.reports[i].frames_sent = impl.counters[i].sent;
+    impl.reports[i].frames_shed = impl.counters[i].shed;
+    impl.reports[i].connected = impl.counters[i].connected;
+  }
   impl.report.cameras = impl.reports;
   impl.report.assembly = impl.assembler->stats();
   if (impl.writer) {

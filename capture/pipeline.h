@@ -2,13 +2,17 @@
 // and go over ZeroMQ to the frame-set assembler, whose sets the recorder appends to a take.
 //
 //   camera threads ──(wire format, ZeroMQ PUSH, never blocking)──► assembler thread ──► take
+//                                                                          └──► health (PUB)
 //
 // Real-time work never waits: a camera thread that finds the socket full sheds the frame and
-// counts it. Stop() (or the duration running out) stops the cameras, drains what is in flight,
-// flushes the assembler and finalizes the take.
+// counts it. A camera that is gone (unplugged, its process killed) is reported at once in the
+// health and re-opened every `reopen_interval` while the others go on; its frame sets are
+// incomplete, naming it, meanwhile. Stop() (or the duration running out) stops the cameras,
+// drains what is in flight, flushes the assembler and finalizes the take.
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <string>
@@ -16,6 +20,7 @@
 #include <vector>
 
 #include "capture/camera.h"
+#include "capture/health.h"
 #include "core/studio_config.h"
 #include "core/take.h"
 #include "sync/assembler.h"
@@ -25,8 +30,11 @@ namespace ensemble::capture {
 struct PipelineOptions {
   StudioOptions studio;
   std::string frames_endpoint = "inproc://ensemble-frames";
-  std::string record_dir;         // empty: assemble without recording
-  StudioCalibration calibration;  // written with the take when it has cameras
+  std::string health_endpoint;  // empty: health is not published (Health() still answers)
+  std::chrono::milliseconds health_interval{500};
+  std::chrono::milliseconds reopen_interval{500};  // between attempts to re-open a gone camera
+  std::string record_dir;                          // empty: assemble without recording
+  StudioCalibration calibration;                   // written with the take when it has cameras
 
   Status Validate() const;
 };
@@ -37,6 +45,7 @@ struct CameraReport {
   CameraHealth health;
   std::int64_t frames_sent = 0;
   std::int64_t frames_shed = 0;  // the socket was full
+  bool connected = true;         // at the end
 };
 
 struct PipelineReport {
@@ -59,11 +68,17 @@ class CapturePipeline {
   // Stops, drains, finalizes the take; returns what happened.
   Result<PipelineReport> Stop();
 
+  // The latest health snapshot (what is published), refreshed every health interval and at
+  // once when a camera is lost or comes back.
+  StudioHealth Health() const;
+
  private:
   CapturePipeline() = default;
   void CameraLoop(std::size_t index);
   void TriggerLoop();
   void AssemblerLoop();
+  Status ReopenCamera(std::size_t index);
+  void UpdateHealth();
 
   std::vector<std::unique_ptr<Camera>> cameras_;
   std::vector<CameraSettings> settings_;

@@ -7,18 +7,25 @@
 
 #include <gtest/gtest.h>
 
+#include "capture/aravis_camera.h"
 #include "capture/camera.h"
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 #include "sync/frame_id.h"
+#include "tests/capture/fake_gige.h"
 
 namespace ensemble::capture {
 namespace {
 
 struct Backend {
   std::string name;
+  // The spacing of free-running frames on the device clock and how exactly it holds.
+  double device_period_ms = 40.0;
+  double device_period_tolerance_ms = 0.01;
   // A fresh camera and the settings it supports, or a status to skip with.
   std::function<Result<std::pair<std::unique_ptr<Camera>, CameraSettings>>()> open;
+
+  friend void PrintTo(const Backend& backend, std::ostream* os) { *os << backend.name; }
 };
 
 // The simulated backend plays a small rendered take (rendered once per test binary).
@@ -50,6 +57,28 @@ Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenSim() {
   CameraSettings settings;
   settings.width_px = 320;
   settings.height_px = 240;
+  return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
+}
+
+// Aravis' fake GigE Vision camera on a loopback address of this process's own (ctest runs the
+// cases in parallel, each in its own process).
+Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenAravisFake() {
+  if (!testing::IsRoot()) return Unavailable("adding a loopback address needs root");
+  const pid_t pid = ::getpid();
+  static const std::string address = "127." + std::to_string(100 + pid / 62500 % 100) + "." +
+                                     std::to_string(pid / 250 % 250) + "." +
+                                     std::to_string(pid % 250 + 2);
+  static testing::LoopbackAddress loopback(address);
+  static testing::ReceiveBufferLimit receive_buffer(8 << 20);
+  if (!loopback.ok()) return Unavailable("could not add " + address + " to lo");
+  static testing::FakeGigECamera fake(address, "CONF" + std::to_string(pid), 7);
+  if (!fake.running()) return Unavailable("the fake camera did not start on " + address);
+  AravisOptions options;
+  options.disable_packet_socket = true;  // loopback, as root
+  ENSEMBLE_ASSIGN_OR_RETURN(auto camera, AravisCamera::Open(CameraId(7), address, options));
+  CameraSettings settings;
+  settings.width_px = 640;
+  settings.height_px = 480;
   return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
 }
 
@@ -94,10 +123,13 @@ TEST_P(Conformance, FreeRunDeliversEveryFrameAtTheRateWithContiguousIdsAndTimest
     const auto id = ids.Push(f.meta.camera_frame_id);
     ASSERT_TRUE(id.has_value());
     EXPECT_EQ(id->skipped, 0) << "frame " << i;
-    if (i > 0) {
+    // A sensor's first frame may come right at the start, off its frame clock (Aravis' fake).
+    if (i > 1) {
       const double period_ms = (f.meta.device_ns - frames[i - 1].meta.device_ns) * 1e-6;
-      EXPECT_NEAR(period_ms, 40.0 * (1 + 30e-6), 0.01)
-          << "frame " << i;  // device clock: exact, drifting
+      EXPECT_NEAR(period_ms, GetParam().device_period_ms, GetParam().device_period_tolerance_ms)
+          << "frame " << i;
+    }
+    if (i > 0) {
       EXPECT_GT(f.meta.host_ns, frames[i - 1].meta.host_ns);
     }
   }
@@ -157,7 +189,11 @@ TEST_P(Conformance, SettingsAreCheckedAndOnlyChangeWhileStopped) {
   ASSERT_TRUE(camera_->Stop().ok());
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, Conformance, ::testing::Values(Backend{"sim", OpenSim}),
+// The sim device clock is exact and runs 30 ppm fast; the fake stamps frames with the host clock
+// when its thread wakes up.
+INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
+                         ::testing::Values(Backend{"sim", 40.0 * (1 + 30e-6), 0.01, OpenSim},
+                                           Backend{"aravis_fake", 40.0, 5.0, OpenAravisFake}),
                          [](const auto& param_info) { return param_info.param.name; });
 
 TEST(SimCamera, RefusesWhatItCannotDo) {

@@ -1,0 +1,161 @@
+#include "tests/capture/fake_gige.h"
+
+#include <arv.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <thread>
+
+namespace ensemble::testing {
+
+namespace {
+
+int Run(const std::string& command) {
+  return std::system((command + " >/dev/null 2>&1").c_str());
+}
+
+std::uint64_t SplitMix64(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+constexpr std::size_t kHeaderBytes = 16;
+
+// Word w of the pattern after the header.
+std::uint64_t PatternWord(std::uint64_t seed, std::uint64_t counter, std::size_t w) {
+  return SplitMix64(seed * 0x100000001b3ULL ^ (counter << 24) ^ w);
+}
+
+void FillPattern(std::uint8_t* data, std::size_t size, std::uint64_t seed, PatternHeader header) {
+  if (size < kHeaderBytes) return;
+  std::memcpy(data, &header.counter, 8);
+  std::memcpy(data + 8, &header.slot, 8);
+  std::size_t w = 0;
+  for (std::size_t at = kHeaderBytes; at < size; at += 8, ++w) {
+    const std::uint64_t word = PatternWord(seed, header.counter, w);
+    std::memcpy(data + at, &word, std::min<std::size_t>(8, size - at));
+  }
+}
+
+void FillCallback(ArvBuffer* buffer, void* user, guint32, guint32, ArvPixelFormat) {
+  auto* state = static_cast<FakeGigECamera::State*>(user);
+  size_t size = 0;
+  auto* data = static_cast<std::uint8_t*>(const_cast<void*>(arv_buffer_get_data(buffer, &size)));
+  PatternHeader header;
+  header.counter = state->counter.fetch_add(1);
+  header.slot = static_cast<std::uint64_t>(g_get_real_time() / 40'000);
+  FillPattern(data, size, state->seed, header);
+}
+
+}  // namespace
+
+bool IsRoot() {
+  return ::geteuid() == 0;
+}
+
+LoopbackAddress::LoopbackAddress(std::string address) : address_(std::move(address)) {
+  if (!IsRoot()) return;
+  // Left over by a crashed run: still usable.
+  const bool present = Run("ip -4 addr show dev lo | grep -qw " + address_) == 0;
+  added_ = !present && Run("ip addr add " + address_ + "/8 dev lo") == 0;
+  ok_ = present || added_;
+}
+
+LoopbackAddress::~LoopbackAddress() {
+  if (added_) Run("ip addr del " + address_ + "/8 dev lo");
+}
+
+ReceiveBufferLimit::ReceiveBufferLimit(std::int64_t bytes) {
+  std::ifstream("/proc/sys/net/core/rmem_max") >> previous_;
+  if (previous_ >= bytes || !IsRoot()) return;
+  std::ofstream("/proc/sys/net/core/rmem_max") << bytes;
+  set_ = bytes;
+}
+
+ReceiveBufferLimit::~ReceiveBufferLimit() {
+  if (set_ == 0) return;
+  // Restored unless another test raised it further meanwhile (it restores it then).
+  std::int64_t now = 0;
+  std::ifstream("/proc/sys/net/core/rmem_max") >> now;
+  if (now == set_) std::ofstream("/proc/sys/net/core/rmem_max") << previous_;
+}
+
+std::optional<PatternHeader> CheckPattern(const std::uint8_t* data, std::size_t size,
+                                          std::uint64_t seed) {
+  if (size < kHeaderBytes) return std::nullopt;
+  PatternHeader header;
+  std::memcpy(&header.counter, data, 8);
+  std::memcpy(&header.slot, data + 8, 8);
+  std::size_t w = 0;
+  for (std::size_t at = kHeaderBytes; at < size; at += 8, ++w) {
+    const std::uint64_t word = PatternWord(seed, header.counter, w);
+    if (std::memcmp(data + at, &word, std::min<std::size_t>(8, size - at)) != 0)
+      return std::nullopt;
+  }
+  return header;
+}
+
+FakeGigECamera::FakeGigECamera(const std::string& address, const std::string& serial,
+                               std::uint64_t seed, double gvsp_lost_ratio)
+    : state_(std::make_unique<State>()) {
+  state_->seed = seed;
+  ArvGvFakeCamera* fake = arv_gv_fake_camera_new(address.c_str(), serial.c_str());
+  fake_ = fake;
+  if (fake == nullptr) return;
+  arv_fake_camera_set_fill_pattern(arv_gv_fake_camera_get_fake_camera(fake), FillCallback,
+                                   state_.get());
+  if (gvsp_lost_ratio > 0) g_object_set(fake, "gvsp-lost-ratio", gvsp_lost_ratio, nullptr);
+}
+
+FakeGigECamera::~FakeGigECamera() {
+  if (fake_ != nullptr) g_object_unref(fake_);
+}
+
+bool FakeGigECamera::running() const {
+  return fake_ != nullptr && arv_gv_fake_camera_is_running(static_cast<ArvGvFakeCamera*>(fake_));
+}
+
+FakeGigEProcess::FakeGigEProcess(std::string address, std::string serial)
+    : address_(std::move(address)), serial_(std::move(serial)) {}
+
+FakeGigEProcess::~FakeGigEProcess() {
+  Kill();
+}
+
+bool FakeGigEProcess::Start() {
+  Kill();
+  pid_ = ::fork();
+  if (pid_ == 0) {
+    ::execlp("arv-fake-gv-camera-0.8", "arv-fake-gv-camera-0.8", "-i", address_.c_str(), "-s",
+             serial_.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  if (pid_ < 0) return false;
+  // It answers once its control socket is bound: a GVCP discovery through Aravis tells.
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+      pid_ = -1;
+      return false;
+    }
+    if (Run("ss -uln | grep -q '" + address_ + ":3956'") == 0) return true;
+  }
+  return false;
+}
+
+void FakeGigEProcess::Kill() {
+  if (pid_ <= 0) return;
+  ::kill(pid_, SIGKILL);
+  ::waitpid(pid_, nullptr, 0);
+  pid_ = -1;
+}
+
+}  // namespace ensemble::testing

@@ -1,0 +1,90 @@
+// Aravis' fake GigE Vision cameras for tests: loopback addresses added (and removed) by the test,
+// fake cameras in this process whose pixels are known, and fake camera processes to kill.
+#pragma once
+
+#include <sys/types.h>
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace ensemble::testing {
+
+// Adds 127.0.0.N/8 to `lo` for the lifetime of the object (a fake camera binds an address that
+// an interface has). Needs root; ok() says whether it worked.
+class LoopbackAddress {
+ public:
+  explicit LoopbackAddress(std::string address);
+  ~LoopbackAddress();
+  LoopbackAddress(const LoopbackAddress&) = delete;
+  LoopbackAddress& operator=(const LoopbackAddress&) = delete;
+  bool ok() const { return ok_; }
+  const std::string& address() const { return address_; }
+
+ private:
+  std::string address_;
+  bool ok_ = false;
+  bool added_ = false;
+};
+
+// Raises net.core.rmem_max (and restores it) so that streams get the socket buffer they ask for.
+class ReceiveBufferLimit {
+ public:
+  explicit ReceiveBufferLimit(std::int64_t bytes);
+  ~ReceiveBufferLimit();
+
+ private:
+  std::int64_t previous_ = 0;
+  std::int64_t set_ = 0;
+};
+
+// The pixels a pattern fake camera sends: every frame starts with its own 64-bit counter, then
+// its 40 ms slot of the wall clock (when it was filled), then bytes that depend on the camera's
+// seed, the counter and the position. A frame's bytes can thus be checked without a copy.
+struct PatternHeader {
+  std::uint64_t counter = 0;
+  std::uint64_t slot = 0;
+};
+// Whether `data` is exactly what the camera with `seed` sent; the header when it is.
+std::optional<PatternHeader> CheckPattern(const std::uint8_t* data, std::size_t size,
+                                          std::uint64_t seed);
+
+// An in-process Aravis fake GigE Vision camera (its own threads) at `address`.
+class FakeGigECamera {
+ public:
+  FakeGigECamera(const std::string& address, const std::string& serial, std::uint64_t seed,
+                 double gvsp_lost_ratio = 0.0);
+  ~FakeGigECamera();
+  bool running() const;
+  std::uint64_t frames_filled() const { return state_->counter.load(); }
+
+  struct State {
+    std::uint64_t seed = 0;
+    std::atomic<std::uint64_t> counter{0};
+  };
+
+ private:
+  void* fake_ = nullptr;  // ArvGvFakeCamera*
+  std::unique_ptr<State> state_;
+};
+
+// `arv-fake-gv-camera-0.8` as a child process, for tests that kill a camera.
+class FakeGigEProcess {
+ public:
+  FakeGigEProcess(std::string address, std::string serial);
+  ~FakeGigEProcess();
+  bool Start();  // waits until the camera answers on its address
+  void Kill();   // SIGKILL, like a power cut
+  pid_t pid() const { return pid_; }
+
+ private:
+  std::string address_, serial_;
+  pid_t pid_ = -1;
+};
+
+bool IsRoot();
+
+}  // namespace ensemble::testing
