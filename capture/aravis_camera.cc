@@ -353,12 +353,15 @@ Status AravisCamera::Stop() {
   GError* error = nullptr;
   if (!gone_) arv_camera_stop_acquisition(AsCamera(camera_), &error);
   const std::string stop_error = TakeError(error);
+  void* stream = nullptr;
   {
     std::lock_guard lock(mutex_);
     closed_stream_underruns_ += StreamUnderruns();
-    g_object_unref(stream_);  // joins the receive thread, frees the buffers
-    stream_ = nullptr;
+    std::swap(stream, stream_);
   }
+  // Outside the lock: it joins the receive thread and may wait on a dead camera's control
+  // channel, while health() must answer at once.
+  g_object_unref(stream);
   if (chunk_parser_ != nullptr) g_object_unref(chunk_parser_);
   chunk_parser_ = nullptr;
   if (!stop_error.empty())
@@ -398,10 +401,14 @@ Frame AravisCamera::FrameFromBuffer(void* raw) {
   const auto* data = static_cast<const std::uint8_t*>(arv_buffer_get_data(buffer, &size));
   const std::size_t expected = static_cast<std::size_t>(settings_.width_px) * settings_.height_px *
                                BytesPerPixel(settings_.pixel_format);
-  const int reported_w = arv_buffer_get_image_width(buffer);
-  const int reported_h = arv_buffer_get_image_height(buffer);
-  const bool size_differs =
-      reported_w != 0 && (reported_w != settings_.width_px || reported_h != settings_.height_px);
+  bool size_differs = false;
+  if (frame.meta.status == FrameStatus::kOk &&
+      arv_buffer_get_payload_type(buffer) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE) {
+    const int reported_w = arv_buffer_get_image_width(buffer);
+    const int reported_h = arv_buffer_get_image_height(buffer);
+    size_differs =
+        reported_w != 0 && (reported_w != settings_.width_px || reported_h != settings_.height_px);
+  }
   if (frame.meta.status == FrameStatus::kOk && (size < expected || size_differs))
     frame.meta.status = FrameStatus::kSizeMismatch;
   std::vector<std::uint8_t> pixels(expected, 0);

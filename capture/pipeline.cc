@@ -14,6 +14,10 @@
 
 namespace ensemble::capture {
 
+namespace {
+constexpr auto kStartWait = std::chrono::seconds(2);
+}  // namespace
+
 Status PipelineOptions::Validate() const {
   if (!(studio.fps > 0 && studio.fps <= 1000))
     return InvalidArgument("studio fps must be in (0, 1000]");
@@ -59,6 +63,13 @@ struct CapturePipeline::Impl {
   // are not sent, so the take ends on a complete frame set.
   std::atomic<std::int64_t> last_trigger_sent{-1};
   std::atomic<std::int64_t> cutoff{std::numeric_limits<std::int64_t>::max()};
+  // The take starts at a trigger every camera reaches (cameras end their clock-model warm-up
+  // at different times): once all of them number frames, or kStartWait after Start(), at the
+  // trigger after the latest numbered so far.
+  std::atomic<std::int64_t> start_trigger{-1};
+  std::mutex start_mutex;
+  std::vector<std::int64_t> latest_trigger_seen;  // per camera, until the start is fixed
+  std::size_t cameras_numbering = 0;
   std::vector<std::thread> camera_threads;
   std::thread trigger_thread, assembler_thread;
   std::mutex report_mutex;
@@ -140,6 +151,7 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   }
   impl.counters = std::make_unique<CameraCounters[]>(cameras.size());
   impl.sent_at_last_health.assign(cameras.size(), 0);
+  impl.latest_trigger_seen.assign(cameras.size(), -1);
   p->cameras_ = std::move(cameras);
   p->settings_ = std::move(settings);
   p->options_ = std::move(options);
@@ -156,8 +168,12 @@ Status CapturePipeline::Start() {
   sync::TriggerIndexOptions& indexing = impl.indexing;
   indexing.period_ns = static_cast<std::int64_t>(std::llround(1e9 / options_.studio.fps));
   // Trigger 0 is one period from now, when the cameras (started just below) and the software
-  // trigger expose first. Free-running cameras of other phases round to the nearest trigger.
+  // trigger expose first; free-running cameras move it onto their phase.
   indexing.studio_epoch = HostNow() + indexing.period_ns;
+  if (options_.studio.trigger == TriggerMode::kFreeRun) {
+    indexing.free_run_epoch =
+        std::make_shared<sync::FreeRunEpoch>(indexing.studio_epoch, indexing.period_ns);
+  }
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     impl.indexers.emplace_back(indexing);
     impl.push.emplace_back(impl.context, zmq::socket_type::push);
@@ -234,7 +250,9 @@ void CapturePipeline::CameraLoop(std::size_t i) {
     const auto trigger = impl.indexers[i].Assign(frame.meta);
     if (!trigger) continue;                            // a duplicate
     if (trigger->value() > impl.cutoff.load()) break;  // the take ended before this frame
+    if (!PassesStart(i, trigger->value())) continue;
     frame.meta.trigger_index = *trigger;
+    frame.meta.exposure_host_ns = impl.indexers[i].clock().HostFromDevice(frame.meta.device_ns);
     std::int64_t seen = impl.last_trigger_sent.load();
     while (trigger->value() > seen &&
            !impl.last_trigger_sent.compare_exchange_weak(seen, trigger->value())) {
@@ -245,6 +263,22 @@ void CapturePipeline::CameraLoop(std::size_t i) {
                                     /*dont_wait=*/true);
     ++(sent.ok() ? counters.sent : counters.shed);
   }
+}
+
+bool CapturePipeline::PassesStart(std::size_t i, std::int64_t trigger) {
+  Impl& impl = *impl_;
+  if (impl.start_trigger.load() >= 0) return trigger >= impl.start_trigger.load();
+  std::lock_guard lock(impl.start_mutex);  // only until the start is fixed
+  if (impl.start_trigger.load() < 0) {
+    if (impl.latest_trigger_seen[i] < 0) ++impl.cameras_numbering;
+    impl.latest_trigger_seen[i] = trigger;
+    const bool waited = std::chrono::steady_clock::now() - impl.started_at > kStartWait;
+    if (impl.cameras_numbering < cameras_.size() && !waited) return false;
+    // After every frame any camera has numbered so far: each one has the start still ahead.
+    impl.start_trigger =
+        *std::max_element(impl.latest_trigger_seen.begin(), impl.latest_trigger_seen.end()) + 1;
+  }
+  return trigger >= impl.start_trigger.load();
 }
 
 Status CapturePipeline::ReopenCamera(std::size_t i) {

@@ -78,6 +78,8 @@ class CapturePipeline {
   void TriggerLoop();
   void AssemblerLoop();
   Status ReopenCamera(std::size_t index);
+  // Whether camera `index`'s frame of `trigger` belongs to the take (not before its start).
+  bool PassesStart(std::size_t index, std::int64_t trigger);
   void UpdateHealth();
 
   std::vector<std::unique_ptr<Camera>> cameras_;

@@ -31,6 +31,9 @@ struct FrameMeta {
   std::uint64_t camera_frame_id = 0;
   DeviceNs device_ns;  // exposure start on the camera's clock
   HostNs host_ns;      // when the host finished receiving the frame
+  // Exposure start on the host clock through the camera's clock model (sync); 0 until then.
+  // Not jittered by the host's scheduling, unlike host_ns: what frame sets are checked by.
+  HostNs exposure_host_ns;
   FrameStatus status = FrameStatus::kOk;
   std::uint32_t exposure_us = 0;
   float gain_db = 0.0f;

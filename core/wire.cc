@@ -121,6 +121,7 @@ std::vector<std::uint8_t> EncodeFrameMetadata(const Frame& frame) {
   w.Put<std::uint64_t>(m.camera_frame_id);
   w.Put<std::int64_t>(m.device_ns.ns());
   w.Put<std::int64_t>(m.host_ns.ns());
+  w.Put<std::int64_t>(m.exposure_host_ns.ns());
   w.Put<std::uint32_t>(m.exposure_us);
   w.Put<float>(m.gain_db);
   w.Put<std::uint64_t>(frame.image.size_bytes());
@@ -158,7 +159,7 @@ Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
   }
   if (header.body_bytes != kFrameBodyBytes) {
     return InvalidArgument("frame metadata body is " + std::to_string(header.body_bytes) +
-                           " bytes; version 1 frames have " + std::to_string(kFrameBodyBytes));
+                           " bytes; version " + std::to_string(kVersion) + " frames have " + std::to_string(kFrameBodyBytes));
   }
   ByteReader r(metadata.subspan(kHeaderBytes));
   Frame frame;
@@ -172,6 +173,7 @@ Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
   m.camera_frame_id = r.Get<std::uint64_t>();
   m.device_ns = DeviceNs(r.Get<std::int64_t>());
   m.host_ns = HostNs(r.Get<std::int64_t>());
+  m.exposure_host_ns = HostNs(r.Get<std::int64_t>());
   m.exposure_us = r.Get<std::uint32_t>();
   m.gain_db = r.Get<float>();
   const auto payload_bytes = r.Get<std::uint64_t>();

@@ -8,6 +8,7 @@
 //
 //   type 1, frame: camera_id u16 | pixel_format u8 | status u8 | width_px u32 | height_px u32 |
 //                  trigger_index i64 | camera_frame_id u64 | device_ns i64 | host_ns i64 |
+//                  exposure_host_ns i64 |
 //                  exposure_us u32 | gain_db f32 | payload_bytes u64
 //                  payload = the tightly packed pixels (width × height × bytes per pixel)
 //   type 2, json:  subject_bytes u16 | subject (UTF-8, 1..64 bytes, [a-z0-9._-])
@@ -30,9 +31,9 @@
 
 namespace ensemble::wire {
 
-constexpr std::uint16_t kVersion = 1;
+constexpr std::uint16_t kVersion = 2;  // 2: frames carry exposure_host_ns
 constexpr std::size_t kHeaderBytes = 12;
-constexpr std::size_t kFrameBodyBytes = 2 + 1 + 1 + 4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + 8;
+constexpr std::size_t kFrameBodyBytes = 2 + 1 + 1 + 4 + 4 + 8 + 8 + 8 + 8 + 8 + 4 + 4 + 8;
 constexpr std::uint32_t kMaxImageSidePx = 16384;
 constexpr std::size_t kMaxJsonPayloadBytes = 1 << 20;
 constexpr std::size_t kMaxSubjectBytes = 64;

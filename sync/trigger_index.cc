@@ -9,12 +9,25 @@ TriggerIndexer::TriggerIndexer(TriggerIndexOptions options)
   ENSEMBLE_CHECK(options_.period_ns > 0, "trigger period must be positive");
 }
 
+HostNs FreeRunEpoch::Fix(HostNs exposure) {
+  std::lock_guard lock(mutex_);
+  if (!fixed_) {
+    const std::int64_t periods =
+        std::llround(static_cast<double>(exposure - nominal_) / period_ns_);
+    fixed_ = HostNs(exposure.ns() - periods * period_ns_);
+  }
+  return *fixed_;
+}
+
 std::int64_t TriggerIndexer::IndexFromTime(const FrameMeta& meta) const {
   // Exposure start on the host clock: from the clock model, else arrival minus the latency.
   const std::int64_t exposure_host_ns =
       clock_.HostFromDevice(meta.device_ns).ns() - options_.nominal_latency_ns;
-  const double periods = static_cast<double>(exposure_host_ns - options_.studio_epoch.ns()) /
-                         static_cast<double>(options_.period_ns);
+  const HostNs epoch = options_.free_run_epoch
+                           ? options_.free_run_epoch->Fix(HostNs(exposure_host_ns))
+                           : options_.studio_epoch;
+  const double periods =
+      static_cast<double>(exposure_host_ns - epoch.ns()) / static_cast<double>(options_.period_ns);
   return static_cast<std::int64_t>(std::llround(periods));
 }
 

@@ -4,6 +4,8 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <optional>
 
 #include "core/frame.h"
@@ -12,8 +14,26 @@
 
 namespace ensemble::sync {
 
+// Trigger 0 of free-running cameras, which no trigger of ours places: fixed on the phase of the
+// first exposure numbered (by any camera), so that cameras of a common phase sit half a period
+// from the rounding boundaries. Shared by the cameras' indexers; thread-safe.
+class FreeRunEpoch {
+ public:
+  FreeRunEpoch(HostNs nominal, std::int64_t period_ns) : nominal_(nominal), period_ns_(period_ns) {}
+  // The epoch: the first call moves `nominal` by under half a period onto `exposure`'s phase.
+  HostNs Fix(HostNs exposure);
+
+ private:
+  std::mutex mutex_;
+  HostNs nominal_;
+  std::int64_t period_ns_;
+  std::optional<HostNs> fixed_;
+};
+
 struct TriggerIndexOptions {
-  HostNs studio_epoch;                  // trigger 0's exposure, on the host clock
+  HostNs studio_epoch;  // trigger 0's exposure, on the host clock
+  // Free-run: where set, the epoch comes from here instead (studio_epoch is ignored).
+  std::shared_ptr<FreeRunEpoch> free_run_epoch;
   std::int64_t period_ns = 40'000'000;  // 25 Hz
   int frame_id_bits = 16;               // GigE Vision 1.x block ids
   bool frame_id_zero_is_invalid = true;

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -48,6 +49,8 @@ void FillCallback(ArvBuffer* buffer, void* user, guint32, guint32, ArvPixelForma
   auto* state = static_cast<FakeGigECamera::State*>(user);
   size_t size = 0;
   auto* data = static_cast<std::uint8_t*>(const_cast<void*>(arv_buffer_get_data(buffer, &size)));
+  // A buffer being filled reports no size yet: it holds the camera's payload.
+  size = arv_fake_camera_get_payload(static_cast<ArvFakeCamera*>(state->camera));
   PatternHeader header;
   header.counter = state->counter.fetch_add(1);
   header.slot = static_cast<std::uint64_t>(g_get_real_time() / 40'000);
@@ -74,8 +77,10 @@ LoopbackAddress::~LoopbackAddress() {
 
 ReceiveBufferLimit::ReceiveBufferLimit(std::int64_t bytes) {
   std::ifstream("/proc/sys/net/core/rmem_max") >> previous_;
+  std::ifstream("/proc/sys/net/core/rmem_default") >> previous_default_;
   if (previous_ >= bytes || !IsRoot()) return;
   std::ofstream("/proc/sys/net/core/rmem_max") << bytes;
+  std::ofstream("/proc/sys/net/core/rmem_default") << bytes;
   set_ = bytes;
 }
 
@@ -84,7 +89,9 @@ ReceiveBufferLimit::~ReceiveBufferLimit() {
   // Restored unless another test raised it further meanwhile (it restores it then).
   std::int64_t now = 0;
   std::ifstream("/proc/sys/net/core/rmem_max") >> now;
-  if (now == set_) std::ofstream("/proc/sys/net/core/rmem_max") << previous_;
+  if (now != set_) return;
+  std::ofstream("/proc/sys/net/core/rmem_max") << previous_;
+  std::ofstream("/proc/sys/net/core/rmem_default") << previous_default_;
 }
 
 std::optional<PatternHeader> CheckPattern(const std::uint8_t* data, std::size_t size,
@@ -109,7 +116,8 @@ FakeGigECamera::FakeGigECamera(const std::string& address, const std::string& se
   ArvGvFakeCamera* fake = arv_gv_fake_camera_new(address.c_str(), serial.c_str());
   fake_ = fake;
   if (fake == nullptr) return;
-  arv_fake_camera_set_fill_pattern(arv_gv_fake_camera_get_fake_camera(fake), FillCallback,
+  state_->camera = arv_gv_fake_camera_get_fake_camera(fake);
+  arv_fake_camera_set_fill_pattern(static_cast<ArvFakeCamera*>(state_->camera), FillCallback,
                                    state_.get());
   if (gvsp_lost_ratio > 0) g_object_set(fake, "gvsp-lost-ratio", gvsp_lost_ratio, nullptr);
 }
@@ -122,8 +130,11 @@ bool FakeGigECamera::running() const {
   return fake_ != nullptr && arv_gv_fake_camera_is_running(static_cast<ArvGvFakeCamera*>(fake_));
 }
 
-FakeGigEProcess::FakeGigEProcess(std::string address, std::string serial)
-    : address_(std::move(address)), serial_(std::move(serial)) {}
+FakeGigEProcess::FakeGigEProcess(int first_host, int count, double lost_ratio) {
+  argv_ = {ENSEMBLE_FAKE_GIGE_STUDIO, "--first-host", std::to_string(first_host), "--count",
+           std::to_string(count),     "--lost-ratio", std::to_string(lost_ratio)};
+  for (int c = 0; c < count; ++c) addresses_.push_back("127.0.0." + std::to_string(first_host + c));
+}
 
 FakeGigEProcess::~FakeGigEProcess() {
   Kill();
@@ -131,27 +142,40 @@ FakeGigEProcess::~FakeGigEProcess() {
 
 bool FakeGigEProcess::Start() {
   Kill();
+  int to_child[2];
+  if (::pipe(to_child) != 0) return false;
   pid_ = ::fork();
   if (pid_ == 0) {
-    ::execlp("arv-fake-gv-camera-0.8", "arv-fake-gv-camera-0.8", "-i", address_.c_str(), "-s",
-             serial_.c_str(), static_cast<char*>(nullptr));
+    ::dup2(to_child[0], STDIN_FILENO);
+    ::close(to_child[1]);
+    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDOUT_FILENO);
+    std::vector<char*> args;
+    for (std::string& a : argv_) args.push_back(a.data());
+    args.push_back(nullptr);
+    ::execvp(args[0], args.data());
     ::_exit(127);
   }
+  ::close(to_child[0]);
+  stdin_fd_ = to_child[1];
   if (pid_ < 0) return false;
-  // It answers once its control socket is bound: a GVCP discovery through Aravis tells.
-  for (int attempt = 0; attempt < 50; ++attempt) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+  // Ready once every camera's control socket is bound.
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (::waitpid(pid_, nullptr, WNOHANG) == pid_) {
       pid_ = -1;
       return false;
     }
-    if (Run("ss -uln | grep -q '" + address_ + ":3956'") == 0) return true;
+    bool all = true;
+    for (const std::string& a : addresses_)
+      all = all && Run("ss -uln | grep -q '" + a + ":3956 '") == 0;
+    if (all) return true;
   }
   return false;
 }
 
 void FakeGigEProcess::Kill() {
+  if (stdin_fd_ >= 0) ::close(stdin_fd_);
+  stdin_fd_ = -1;
   if (pid_ <= 0) return;
   ::kill(pid_, SIGKILL);
   ::waitpid(pid_, nullptr, 0);

@@ -30,14 +30,15 @@ class LoopbackAddress {
   bool added_ = false;
 };
 
-// Raises net.core.rmem_max (and restores it) so that streams get the socket buffer they ask for.
+// Raises net.core.rmem_max and rmem_default (and restores them): streams get the socket buffer
+// they ask for, and have it from their first packet.
 class ReceiveBufferLimit {
  public:
   explicit ReceiveBufferLimit(std::int64_t bytes);
   ~ReceiveBufferLimit();
 
  private:
-  std::int64_t previous_ = 0;
+  std::int64_t previous_ = 0, previous_default_ = 0;
   std::int64_t set_ = 0;
 };
 
@@ -64,6 +65,7 @@ class FakeGigECamera {
   struct State {
     std::uint64_t seed = 0;
     std::atomic<std::uint64_t> counter{0};
+    void* camera = nullptr;  // ArvFakeCamera*
   };
 
  private:
@@ -71,18 +73,22 @@ class FakeGigECamera {
   std::unique_ptr<State> state_;
 };
 
-// `arv-fake-gv-camera-0.8` as a child process, for tests that kill a camera.
+// Pattern fake cameras in a child process (`fake_gige_studio`, at real-time priority): cameras
+// are hardware of their own, whose frame clocks keep time while the host under test is loaded,
+// and which a test can kill. `count` cameras at 127.0.0.first.., packets lost at `lost_ratio`.
 class FakeGigEProcess {
  public:
-  FakeGigEProcess(std::string address, std::string serial);
+  FakeGigEProcess(int first_host, int count, double lost_ratio = 0.0);
   ~FakeGigEProcess();
-  bool Start();  // waits until the camera answers on its address
+  bool Start();  // waits until the cameras answer
   void Kill();   // SIGKILL, like a power cut
   pid_t pid() const { return pid_; }
 
  private:
-  std::string address_, serial_;
+  std::vector<std::string> argv_;
+  std::vector<std::string> addresses_;
   pid_t pid_ = -1;
+  int stdin_fd_ = -1;  // the child runs until this closes (fake_gige_studio)
 };
 
 bool IsRoot();

@@ -63,7 +63,7 @@ TEST(Wire, RejectsMalformedHeaders) {
     return wire::DecodeFrame(meta, good.payload).status().message();
   };
   EXPECT_THAT(with(0, 'X'), HasSubstr("not an Ensemble message"));
-  EXPECT_THAT(with(4, 2), HasSubstr("wire version 2"));
+  EXPECT_THAT(with(4, 3), HasSubstr("wire version 3"));
   EXPECT_THAT(with(6, 9), HasSubstr("unknown message type 9"));
   EXPECT_THAT(with(8, 1), HasSubstr("-byte body but"));
   EXPECT_THAT(with(14, 99), HasSubstr("unknown pixel format code 99"));

@@ -1,0 +1,320 @@
+// The capture path on Aravis' fake GigE Vision cameras, one per loopback address: a full studio
+// recorded bit-exactly, lossy links, and a camera killed and brought back mid-take.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "capture/aravis_camera.h"
+#include "capture/pipeline.h"
+#include "core/take.h"
+#include "tests/capture/fake_gige.h"
+
+namespace ensemble::capture {
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+using std::chrono::steady_clock;
+
+std::string Address(int host) {
+  return "127.0.0." + std::to_string(host);
+}
+
+double Seconds(const char* variable, double fallback) {
+  const char* value = std::getenv(variable);
+  return value != nullptr ? std::atof(value) : fallback;
+}
+
+class AravisStudio : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!testing::IsRoot()) GTEST_SKIP() << "adding loopback addresses needs root";
+    dir_ = fs::temp_directory_path() /
+           ("ensemble-aravis-" + std::to_string(::getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+  }
+  void TearDown() override {
+    // ENSEMBLE_KEEP_TAKES=1 keeps the recorded takes for a look.
+    if (!dir_.empty() && std::getenv("ENSEMBLE_KEEP_TAKES") == nullptr) fs::remove_all(dir_);
+  }
+
+  // Loopback addresses 127.0.0.first.. for `count` cameras.
+  void AddAddresses(int first, int count) {
+    for (int c = 0; c < count; ++c) {
+      addresses_.push_back(std::make_unique<testing::LoopbackAddress>(Address(first + c)));
+      ASSERT_TRUE(addresses_.back()->ok()) << "cannot add " << Address(first + c) << " to lo";
+    }
+  }
+  // Fakes whose pixels are known (camera c has seed c + 1), in a process of their own.
+  void StartPatternFakes(int first, int count, double lost_ratio = 0.0) {
+    AddAddresses(first, count);
+    fakes_.push_back(std::make_unique<testing::FakeGigEProcess>(first, count, lost_ratio));
+    ASSERT_TRUE(fakes_.back()->Start()) << "fake_gige_studio did not start";
+  }
+  void OpenCameras(int first, int count, const CameraSettings& settings) {
+    AravisOptions options;
+    options.disable_packet_socket = true;
+    // Jumbo frames, as on a studio's camera network (the fake does not answer the test packets
+    // of the negotiation, which then stays at 1400 bytes).
+    options.packet_size_bytes = 8972;
+    for (int c = 0; c < count; ++c) {
+      auto camera =
+          AravisCamera::Open(CameraId(static_cast<std::uint16_t>(c)), Address(first + c), options);
+      ASSERT_TRUE(camera.ok()) << camera.status().ToString();
+      cameras_.push_back(std::move(*camera));
+      settings_.push_back(settings);
+    }
+  }
+  std::unique_ptr<CapturePipeline> MakePipeline(TriggerMode trigger) {
+    PipelineOptions options;
+    options.studio.trigger = trigger;
+    // Tests run in parallel on two cores: a set may wait 250 ms for its last frame (latency is
+    // measured in bench/).
+    options.studio.assembly_deadline_ms = 250;
+    options.health_interval = milliseconds(100);
+    options.record_dir = (dir_ / "take").string();
+    auto pipeline = CapturePipeline::Create(std::move(cameras_), settings_, options);
+    EXPECT_TRUE(pipeline.ok()) << pipeline.status().ToString();
+    return pipeline.ok() ? std::move(*pipeline) : nullptr;
+  }
+
+  // What the take holds against what the fakes sent. Every recorded frame must be exactly what
+  // its camera sent, recorded under the frame index of its own trigger (every frame's 40 ms slot
+  // of the wall clock, filled in by the fake, minus its frame index is one constant), and
+  // nothing a camera sent may be missing: between two recorded frames of a camera, its counter
+  // advances by one. A gap in the frame indices is then a trigger the camera produced no frame
+  // for (Aravis' fake now and then sends a frame 100 ms late: its poll timeout wraps when its
+  // thread wakes after the frame's time). Returns the frame indices some camera has no frame
+  // for; sets there must be incomplete, every other set complete.
+  // `lossless`: false where packets are lost (frames then go missing between recorded ones).
+  std::set<std::int64_t> ExpectTakeHoldsEverythingTheFakesSent(int count, bool lossless = true) {
+    std::set<std::int64_t> skipped;
+    auto take = TakeReader::Open((dir_ / "take").string());
+    EXPECT_TRUE(take.ok()) << take.status().ToString();
+    if (!take.ok()) return skipped;
+    const TakeManifest& m = (*take)->manifest();
+    EXPECT_TRUE(m.finalized);
+    EXPECT_EQ(m.cameras.size(), static_cast<std::size_t>(count));
+    std::int64_t bad_pixels = 0, wrong_trigger = 0, lost = 0;
+    late_frames_of_fakes_ = 0;
+    std::optional<std::int64_t> slot_minus_index;
+    for (int c = 0; c < count; ++c) {
+      const CameraId id(static_cast<std::uint16_t>(c));
+      std::optional<std::pair<std::int64_t, std::uint64_t>> previous;  // frame index, counter
+      for (std::int64_t f = 0; f < m.frame_count; ++f) {
+        if (!(*take)->Has(id, FrameIndex(f))) {
+          skipped.insert(f);
+          continue;
+        }
+        auto frame = (*take)->Read(id, FrameIndex(f));
+        EXPECT_TRUE(frame.ok()) << frame.status().ToString();
+        if (!frame.ok()) continue;
+        const auto header =
+            testing::CheckPattern(frame->image.bytes().data(), frame->image.size_bytes(), c + 1);
+        if (!header) {
+          ++bad_pixels;
+          continue;
+        }
+        const auto offset = static_cast<std::int64_t>(header->slot) - f;
+        if (!slot_minus_index) slot_minus_index = offset;
+        if (offset != *slot_minus_index) ++wrong_trigger;
+        if (lossless && previous && header->counter != previous->second + 1) {
+          // A frame the fake sent 100 ms late lies halfway between two triggers and is dropped
+          // as not of its set: the fake skipped slots around it, as no lost frame makes it do.
+          const auto counter_gap = static_cast<std::int64_t>(header->counter - previous->second);
+          const bool fake_was_late = f - previous->first > counter_gap;
+          ++(fake_was_late && counter_gap == 2 ? late_frames_of_fakes_ : lost);
+        }
+        previous = std::make_pair(f, header->counter);
+      }
+      if (!lossless) continue;
+      // Neither end of the take may lack a frame the camera sent.
+      EXPECT_TRUE((*take)->Has(id, FrameIndex(0))) << ToString(id) << " lacks the first frame";
+      EXPECT_TRUE((*take)->Has(id, FrameIndex(m.frame_count - 1)))
+          << ToString(id) << " lacks the last frame";
+    }
+    EXPECT_EQ(bad_pixels, 0) << "frames whose pixels differ from what the camera sent";
+    EXPECT_EQ(wrong_trigger, 0) << "frames recorded under another trigger's frame index";
+    EXPECT_EQ(lost, 0) << "frames a camera sent that the take lacks";
+    return skipped;
+  }
+
+  std::int64_t late_frames_of_fakes_ = 0;  // set by ExpectTakeHoldsEverythingTheFakesSent
+  fs::path dir_;
+  testing::ReceiveBufferLimit receive_buffer_{16 << 20};
+  std::vector<std::unique_ptr<testing::LoopbackAddress>> addresses_;
+  std::vector<std::unique_ptr<testing::FakeGigEProcess>> fakes_;
+  std::vector<std::unique_ptr<Camera>> cameras_;
+  std::vector<CameraSettings> settings_;
+};
+
+// Every set complete but where a camera produced no frame (`skipped`), and nothing lost.
+void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double seconds,
+                                          const std::set<std::int64_t>& skipped,
+                                          std::int64_t late_frames_of_fakes) {
+  EXPECT_EQ(report.assembly.incomplete_sets, static_cast<std::int64_t>(skipped.size()));
+  EXPECT_LE(skipped.size(), 2 * seconds) << "the fakes missed their frame clock too often";
+  EXPECT_EQ(report.assembly.damaged_frames, 0);
+  EXPECT_EQ(report.assembly.foreign_frames + report.assembly.duplicate_frames,
+            late_frames_of_fakes);
+  EXPECT_EQ(report.assembly.late_frames, 0);
+  // Start-up (warm-up of 8 frames, 16 streams opening) and the stop take under a second; the
+  // rest of the time every trigger is a set.
+  EXPECT_EQ(report.frame_sets_recorded,
+            report.assembly.complete_sets + report.assembly.incomplete_sets);
+  EXPECT_GE(report.frame_sets_recorded, static_cast<std::int64_t>(25 * seconds) - 25);
+  std::printf(
+      "%lld frame sets complete, %zu incomplete where a fake produced no frame (%lld frames it "
+      "sent 100 ms late)\n",
+      static_cast<long long>(report.assembly.complete_sets), skipped.size(),
+      static_cast<long long>(late_frames_of_fakes));
+  for (const CameraReport& c : report.cameras) {
+    EXPECT_EQ(c.frames_shed, 0) << ToString(c.id);
+    EXPECT_EQ(c.health.frames_damaged, 0) << ToString(c.id);
+    EXPECT_EQ(c.health.frames_underrun, 0) << ToString(c.id);
+    EXPECT_EQ(c.health.disconnects, 0) << ToString(c.id);
+  }
+}
+
+TEST_F(AravisStudio, SixteenCamerasVgaEverySetCompleteAndRecordedBitExactly) {
+  const double seconds = Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30);
+  StartPatternFakes(2, 16);  // 127.0.0.2..17
+  CameraSettings vga;
+  vga.width_px = 640;
+  vga.height_px = 480;
+  vga.pixel_format = PixelFormat::kBayerGR8;
+  OpenCameras(2, 16, vga);
+  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
+  ASSERT_TRUE(pipeline);
+  ASSERT_TRUE(pipeline->Start().ok());
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  auto report = pipeline->Stop();
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(16);
+  ExpectEverySetCompleteAndNothingLost(*report, seconds, skipped, late_frames_of_fakes_);
+}
+
+TEST_F(AravisStudio, FourCamerasUxgaBayerEverySetCompleteAndRecordedBitExactly) {
+  const double seconds = Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30);
+  StartPatternFakes(20, 4);  // 127.0.0.20..23
+  CameraSettings uxga;
+  uxga.width_px = 1600;
+  uxga.height_px = 1200;
+  uxga.pixel_format = PixelFormat::kBayerGR8;
+  OpenCameras(20, 4, uxga);
+  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
+  ASSERT_TRUE(pipeline);
+  ASSERT_TRUE(pipeline->Start().ok());
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  auto report = pipeline->Stop();
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(4);
+  ExpectEverySetCompleteAndNothingLost(*report, seconds, skipped, late_frames_of_fakes_);
+}
+
+TEST_F(AravisStudio, LostPacketsMakeIncompleteSetsAndNeverEnterACompleteOne) {
+  // 3 packets in 1000 lost, and the fake resends none: about half its VGA frames are damaged.
+  StartPatternFakes(30, 4, 0.003);  // 127.0.0.30..33
+  CameraSettings vga;
+  vga.width_px = 640;
+  vga.height_px = 480;
+  OpenCameras(30, 4, vga);
+  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
+  ASSERT_TRUE(pipeline);
+  ASSERT_TRUE(pipeline->Start().ok());
+  std::this_thread::sleep_for(std::chrono::seconds(8));
+  auto report = pipeline->Stop();
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+
+  const sync::AssemblerStats& a = report->assembly;
+  std::int64_t damaged_by_cameras = 0, missing_from_sets = 0;
+  for (const CameraReport& c : report->cameras) damaged_by_cameras += c.health.frames_damaged;
+  for (const auto& [id, missing] : a.missing_per_camera) missing_from_sets += missing;
+  EXPECT_GT(a.damaged_frames, 20);
+  EXPECT_GT(a.incomplete_sets, 20);
+  EXPECT_GT(a.complete_sets, 5);
+  // Every damaged frame the cameras delivered is counted (those of the warm-up only train the
+  // clock model), and leaves its camera missing from that set.
+  EXPECT_LE(a.damaged_frames, damaged_by_cameras);
+  EXPECT_GE(a.damaged_frames, damaged_by_cameras - 4 * 8);
+  EXPECT_GE(missing_from_sets, a.damaged_frames);
+
+  // The take holds only intact frames of their own trigger, and says which ones are missing.
+  ExpectTakeHoldsEverythingTheFakesSent(4, /*lossless=*/false);
+  auto take = TakeReader::Open((dir_ / "take").string());
+  ASSERT_TRUE(take.ok());
+  std::int64_t missing_in_take = 0;
+  for (const TakeCamera& c : (*take)->manifest().cameras) missing_in_take += c.missing.size();
+  EXPECT_EQ(missing_in_take, missing_from_sets);
+}
+
+TEST_F(AravisStudio, AKilledCameraIsReportedWithinASecondAndReopenedWhenItComesBack) {
+  AddAddresses(50, 4);  // 127.0.0.50..53, a camera process each
+  std::vector<std::unique_ptr<testing::FakeGigEProcess>> processes;
+  for (int c = 0; c < 4; ++c) {
+    processes.push_back(std::make_unique<testing::FakeGigEProcess>(50 + c, 1));
+    ASSERT_TRUE(processes.back()->Start()) << "fake_gige_studio did not start";
+  }
+  CameraSettings vga;
+  vga.width_px = 640;
+  vga.height_px = 480;
+  OpenCameras(50, 4, vga);
+  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
+  ASSERT_TRUE(pipeline);
+  ASSERT_TRUE(pipeline->Start().ok());
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  ASSERT_TRUE(pipeline->Health().cameras[2].connected);
+
+  processes[2]->Kill();
+  const auto killed_at = steady_clock::now();
+  while (pipeline->Health().cameras[2].connected &&
+         steady_clock::now() - killed_at < std::chrono::seconds(5))
+    std::this_thread::sleep_for(milliseconds(10));
+  const double reported_after_s =
+      std::chrono::duration<double>(steady_clock::now() - killed_at).count();
+  EXPECT_LE(reported_after_s, 1.0)
+      << "the lost camera was reported after " << reported_after_s << " s";
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const StudioHealth while_gone = pipeline->Health();
+  EXPECT_FALSE(while_gone.cameras[2].connected);
+  for (int c : {0, 1, 3}) {
+    EXPECT_TRUE(while_gone.cameras[c].connected);
+    EXPECT_NEAR(while_gone.cameras[c].fps, 25, 6) << "camera " << c << " kept recording";
+  }
+
+  ASSERT_TRUE(processes[2]->Start());
+  const auto restarted_at = steady_clock::now();
+  while (!pipeline->Health().cameras[2].connected &&
+         steady_clock::now() - restarted_at < std::chrono::seconds(10))
+    std::this_thread::sleep_for(milliseconds(10));
+  EXPECT_TRUE(pipeline->Health().cameras[2].connected) << "not re-opened 10 s after it came back";
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  auto report = pipeline->Stop();
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  EXPECT_EQ(report->cameras[2].health.disconnects, 1);
+  EXPECT_TRUE(report->cameras[2].connected);
+
+  auto take = TakeReader::Open((dir_ / "take").string());
+  ASSERT_TRUE(take.ok());
+  const TakeManifest& m = (*take)->manifest();
+  for (int c : {0, 1, 3}) {
+    EXPECT_TRUE(m.cameras[c].missing.empty()) << "camera " << c << " lost frames meanwhile";
+    EXPECT_EQ(m.cameras[c].frames, m.frame_count);
+  }
+  // The take names the frames camera 2 missed: a second or more while it was away, and it has
+  // frames again at the end.
+  const auto& missing = m.cameras[2].missing;
+  EXPECT_GE(missing.size(), 25u);
+  EXPECT_LT(missing.size(), static_cast<std::size_t>(m.frame_count - 25));
+  EXPECT_TRUE((*take)->Has(CameraId(2), FrameIndex(m.frame_count - 1)));
+}
+
+}  // namespace
+}  // namespace ensemble::capture
