@@ -9,10 +9,12 @@ configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/apps/version.h
 
 add_executable(ensemble
   main.cc
+  cmd_cameras.cc
   cmd_capture.cc
   cmd_config.cc
   cmd_demo.cc
   cmd_sim.cc
+  cmd_status.cc
   cmd_take.cc
 )
 ensemble_target_defaults(ensemble)

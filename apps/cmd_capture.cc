@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "apps/commands.h"
+#include "capture/aravis_camera.h"
 #include "capture/pipeline.h"
 #include "core/studio_config.h"
 #include "simulators/sim_camera.h"
@@ -27,14 +28,22 @@ struct CaptureFlags {
   std::string sim_take;
 };
 
-// The simulated cameras play a rendered take: the camera's address, or --sim-take.
+// Aravis cameras by their address; simulated cameras play a rendered take: the camera's
+// address, or --sim-take.
 Result<std::unique_ptr<capture::Camera>> OpenCamera(
     const CameraConfig& c, const std::string& sim_take,
     std::map<std::string, std::shared_ptr<const TakeReader>>& takes) {
+  if (c.backend == CameraBackend::kAravis) {
+    capture::AravisOptions options;
+    // Aravis' packet socket sees nothing sent over loopback (fake cameras).
+    options.disable_packet_socket = c.address.rfind("127.", 0) == 0;
+    ENSEMBLE_ASSIGN_OR_RETURN(auto camera, capture::AravisCamera::Open(c.id, c.address, options));
+    return std::unique_ptr<capture::Camera>(std::move(camera));
+  }
   if (c.backend != CameraBackend::kSim) {
     return Status(StatusCode::kUnimplemented,
                   ToString(c.id) + ": the " + std::string(CameraBackendName(c.backend)) +
-                      " backend is not built yet; only 'sim' cameras can capture");
+                      " backend is not built yet; 'aravis' and 'sim' cameras can capture");
   }
   const std::string dir = std::filesystem::exists(c.address + "/take.json") ? c.address : sim_take;
   if (dir.empty()) {
@@ -77,6 +86,7 @@ int RunCapture(const CaptureFlags& flags) {
   capture::PipelineOptions options;
   options.studio = config->studio;
   options.frames_endpoint = config->transport.frames_endpoint;
+  options.health_endpoint = config->transport.health_endpoint;
   options.record_dir = flags.record;
   if (!takes.empty()) {
     if (auto calib = takes.begin()->second->ReadCalibration(); calib.ok())
@@ -99,7 +109,8 @@ int RunCapture(const CaptureFlags& flags) {
   std::cerr << "capture: " << config->cameras.size() << " cameras at " << config->studio.fps
             << " Hz (" << TriggerModeName(config->studio.trigger) << " trigger) for "
             << flags.duration_s << " s"
-            << (flags.record.empty() ? "" : ", recording to " + flags.record) << "; Ctrl-C stops\n";
+            << (flags.record.empty() ? "" : ", recording to " + flags.record) << "; health on "
+            << config->transport.health_endpoint << " (`ensemble status`); Ctrl-C stops\n";
   const auto end =
       std::chrono::steady_clock::now() + std::chrono::duration<double>(flags.duration_s);
   while (!g_interrupted && std::chrono::steady_clock::now() < end)

@@ -15,10 +15,12 @@ constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;  // the work ran and failed (a check, a device, a file)
 constexpr int kExitUsage = 2;    // bad flags or a bad config: nothing was done
 
+void RegisterCamerasCommand(CLI::App& app, RunFn* run);
 void RegisterCaptureCommand(CLI::App& app, RunFn* run);
 void RegisterConfigCommand(CLI::App& app, RunFn* run);
 void RegisterDemoCommand(CLI::App& app, RunFn* run);
 void RegisterSimCommand(CLI::App& app, RunFn* run);
+void RegisterStatusCommand(CLI::App& app, RunFn* run);
 void RegisterTakeCommand(CLI::App& app, RunFn* run);
 
 }  // namespace ensemble::apps

@@ -29,10 +29,12 @@ int main(int argc, char** argv) {
   app.footer("Run `ensemble <command> --help` for the options of a command.");
 
   apps::RunFn run;
+  apps::RegisterCamerasCommand(app, &run);
   apps::RegisterCaptureCommand(app, &run);
   apps::RegisterConfigCommand(app, &run);
   apps::RegisterDemoCommand(app, &run);
   apps::RegisterSimCommand(app, &run);
+  apps::RegisterStatusCommand(app, &run);
   apps::RegisterTakeCommand(app, &run);
 
   // CLI11 would report an unknown command as a missing one; name it instead.

@@ -128,7 +128,14 @@ void AravisCamera::Disconnect() {
   if (control_lost_handler_ != 0)
     g_signal_handler_disconnect(arv_camera_get_device(AsCamera(camera_)), control_lost_handler_);
   control_lost_handler_ = 0;
-  g_object_unref(camera_);
+  // A gone camera's heartbeat thread may be emitting control-lost, holding a reference: were
+  // ours the last but that one, the device would be finalized on that thread, which then joins
+  // itself. Kept until this object goes, long after any emission.
+  if (gone_) {
+    retired_cameras_.push_back(camera_);
+  } else {
+    g_object_unref(camera_);
+  }
   camera_ = nullptr;
 }
 
@@ -311,8 +318,9 @@ Status AravisCamera::Start() {
         kernel_max > 0 && kernel_max < wanted) {
       log::Get("capture")->warn(
           "{}: net.core.rmem_max is {} bytes, the stream wants {}: packets will be lost under "
-          "load; raise it with `sysctl -w net.core.rmem_max={}`",
-          ToString(id_), kernel_max, wanted, wanted);
+          "load; raise it with `sysctl -w net.core.rmem_max={} net.core.rmem_default={}` (the "
+          "default also covers a stream's first frame, received before the size is set)",
+          ToString(id_), kernel_max, wanted, wanted, wanted);
     }
     g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
                  static_cast<gint>(wanted), "packet-resend",

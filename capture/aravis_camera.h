@@ -79,6 +79,7 @@ class AravisCamera final : public Camera {
   // Aravis objects (ArvCamera*, ArvStream*), owned.
   void* camera_ = nullptr;
   void* stream_ = nullptr;
+  std::vector<void*> retired_cameras_;  // ArvCamera* of gone devices, released at destruction
   void* chunk_parser_ = nullptr;  // ArvChunkParser*, where the camera sends ChunkTimestamp
   double timestamp_tick_hz_ = 1e9;
   unsigned long control_lost_handler_ = 0;

@@ -9,12 +9,18 @@ function(ensemble_target_defaults target)
   endif()
 endfunction()
 
-# ensemble_test(NAME SOURCES files... LIBS libs... [LABELS labels...])
-# Label `slow` keeps a test out of the sanitizer pass (scripts/test).
+# ensemble_test(NAME SOURCES files... LIBS libs... [LABELS labels...] [SERIAL])
+# Label `slow` keeps a test out of the sanitizer pass (scripts/test). SERIAL: its cases run
+# alone (a whole simulated studio loads both cores).
 function(ensemble_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   ensemble_target_defaults(${name})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  if(ARG_SERIAL)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}"
+                         RUN_SERIAL TRUE)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  endif()
 endfunction()

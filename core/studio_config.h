@@ -51,7 +51,8 @@ struct StudioOptions {
 
 struct TransportOptions {
   std::string frames_endpoint = "inproc://ensemble-frames";
-  std::string health_endpoint = "inproc://ensemble-health";
+  // ipc: `ensemble status` in another process reads it.
+  std::string health_endpoint = "ipc:///tmp/ensemble-health.ipc";
 };
 
 struct RecordingOptions {

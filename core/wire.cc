@@ -159,7 +159,8 @@ Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
   }
   if (header.body_bytes != kFrameBodyBytes) {
     return InvalidArgument("frame metadata body is " + std::to_string(header.body_bytes) +
-                           " bytes; version " + std::to_string(kVersion) + " frames have " + std::to_string(kFrameBodyBytes));
+                           " bytes; version " + std::to_string(kVersion) + " frames have " +
+                           std::to_string(kFrameBodyBytes));
   }
   ByteReader r(metadata.subspan(kHeaderBytes));
   Frame frame;

@@ -14,7 +14,8 @@ target_compile_definitions(ensemble_fake_gige
 ensemble_test(capture_test SOURCES camera_conformance_test.cc pipeline_test.cc
               LIBS ensemble_capture ensemble_simulators ensemble_fake_gige)
 
-# Runs fake GigE Vision studios for half a minute each: kept out of the sanitizer pass.
+# Runs fake GigE Vision studios for half a minute each: one at a time (a capture host runs one
+# studio), and kept out of the sanitizer pass.
 ensemble_test(aravis_studio_test SOURCES aravis_studio_test.cc
-              LIBS ensemble_capture ensemble_fake_gige LABELS slow)
+              LIBS ensemble_capture ensemble_fake_gige LABELS slow SERIAL)
 add_dependencies(aravis_studio_test fake_gige_studio)

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <set>
 #include <thread>
 
@@ -94,7 +95,13 @@ class AravisStudio : public ::testing::Test {
   // thread wakes after the frame's time). Returns the frame indices some camera has no frame
   // for; sets there must be incomplete, every other set complete.
   // `lossless`: false where packets are lost (frames then go missing between recorded ones).
-  std::set<std::int64_t> ExpectTakeHoldsEverythingTheFakesSent(int count, bool lossless = true) {
+  // `cameras`: those to check (default: all); `seed`: camera → its pattern seed.
+  std::set<std::int64_t> ExpectTakeHoldsEverythingTheFakesSent(
+      int count, bool lossless = true, std::vector<int> cameras = {},
+      std::function<std::uint64_t(int)> seed = [](int c) { return c + 1; }) {
+    if (cameras.empty()) {
+      for (int c = 0; c < count; ++c) cameras.push_back(c);
+    }
     std::set<std::int64_t> skipped;
     auto take = TakeReader::Open((dir_ / "take").string());
     EXPECT_TRUE(take.ok()) << take.status().ToString();
@@ -105,7 +112,7 @@ class AravisStudio : public ::testing::Test {
     std::int64_t bad_pixels = 0, wrong_trigger = 0, lost = 0;
     late_frames_of_fakes_ = 0;
     std::optional<std::int64_t> slot_minus_index;
-    for (int c = 0; c < count; ++c) {
+    for (int c : cameras) {
       const CameraId id(static_cast<std::uint16_t>(c));
       std::optional<std::pair<std::int64_t, std::uint64_t>> previous;  // frame index, counter
       for (std::int64_t f = 0; f < m.frame_count; ++f) {
@@ -117,7 +124,7 @@ class AravisStudio : public ::testing::Test {
         EXPECT_TRUE(frame.ok()) << frame.status().ToString();
         if (!frame.ok()) continue;
         const auto header =
-            testing::CheckPattern(frame->image.bytes().data(), frame->image.size_bytes(), c + 1);
+            testing::CheckPattern(frame->image.bytes().data(), frame->image.size_bytes(), seed(c));
         if (!header) {
           ++bad_pixels;
           continue;
@@ -304,16 +311,41 @@ TEST_F(AravisStudio, AKilledCameraIsReportedWithinASecondAndReopenedWhenItComesB
   auto take = TakeReader::Open((dir_ / "take").string());
   ASSERT_TRUE(take.ok());
   const TakeManifest& m = (*take)->manifest();
-  for (int c : {0, 1, 3}) {
-    EXPECT_TRUE(m.cameras[c].missing.empty()) << "camera " << c << " lost frames meanwhile";
-    EXPECT_EQ(m.cameras[c].frames, m.frame_count);
-  }
+  // The others lost nothing meanwhile (one fake per process: each has seed 1).
+  const auto skipped =
+      ExpectTakeHoldsEverythingTheFakesSent(4, /*lossless=*/true, {0, 1, 3}, [](int) { return 1; });
+  EXPECT_LE(skipped.size(), 4u) << "the other fakes missed their frame clock too often";
   // The take names the frames camera 2 missed: a second or more while it was away, and it has
   // frames again at the end.
   const auto& missing = m.cameras[2].missing;
   EXPECT_GE(missing.size(), 25u);
   EXPECT_LT(missing.size(), static_cast<std::size_t>(m.frame_count - 25));
   EXPECT_TRUE((*take)->Has(CameraId(2), FrameIndex(m.frame_count - 1)));
+}
+
+TEST_F(AravisStudio, BadSettingsAndUnreachableCamerasAreRefusedWithTheReason) {
+  auto absent = AravisCamera::Open(CameraId(0), Address(98));
+  ASSERT_FALSE(absent.ok());
+  EXPECT_EQ(absent.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(absent.status().message().find("no camera answers at '127.0.0.98'"), std::string::npos);
+  EXPECT_FALSE(AravisCamera::Open(CameraId(0), "").ok());
+
+  StartPatternFakes(40, 1);
+  auto camera = AravisCamera::Open(CameraId(0), Address(40));
+  ASSERT_TRUE(camera.ok()) << camera.status().ToString();
+  CameraSettings s;
+  s.width_px = 5000;
+  s.height_px = 480;
+  const Status too_wide = (*camera)->Configure(s);
+  EXPECT_EQ(too_wide.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(too_wide.message().find("5000x480 is impossible: width 1..2048"), std::string::npos)
+      << too_wide.message();
+  s.width_px = 640;
+  s.pixel_format = PixelFormat::kRGB8;
+  s.gain_db = 1000;
+  EXPECT_NE((*camera)->Configure(s).message().find("gain 1000"), std::string::npos);
+  s.gain_db = 0;
+  EXPECT_TRUE((*camera)->Configure(s).ok());
 }
 
 }  // namespace
