@@ -80,7 +80,7 @@ class AravisCamera final : public Camera {
   void* camera_ = nullptr;
   void* stream_ = nullptr;
   std::vector<void*> retired_cameras_;  // ArvCamera* of gone devices, released at destruction
-  void* chunk_parser_ = nullptr;  // ArvChunkParser*, where the camera sends ChunkTimestamp
+  void* chunk_parser_ = nullptr;        // ArvChunkParser*, where the camera sends ChunkTimestamp
   double timestamp_tick_hz_ = 1e9;
   unsigned long control_lost_handler_ = 0;
   std::atomic<bool> control_lost_{false};  // set by Aravis' heartbeat thread
