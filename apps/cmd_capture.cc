@@ -14,6 +14,8 @@
 #include "capture/pipeline.h"
 #include "core/studio_config.h"
 #include "simulators/sim_camera.h"
+#include "simulators/trigger_box_sim.h"
+#include "sync/trigger_box.h"
 
 namespace ensemble::apps {
 
@@ -74,12 +76,15 @@ int RunCapture(const CaptureFlags& flags) {
   std::map<std::string, std::shared_ptr<const TakeReader>> takes;
   std::vector<std::unique_ptr<capture::Camera>> cameras;
   std::vector<capture::CameraSettings> settings;
+  std::vector<sim::SimCamera*> trigger_lines;  // what a simulated trigger box fires
   for (const CameraConfig& c : config->cameras) {
     auto camera = OpenCamera(c, flags.sim_take, takes);
     if (!camera.ok()) {
       std::cerr << "ensemble capture: " << camera.status().message() << "\n";
       return camera.status().code() == StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
     }
+    if (auto* sim_camera = dynamic_cast<sim::SimCamera*>(camera->get()))
+      trigger_lines.push_back(sim_camera);
     cameras.push_back(std::move(*camera));
     settings.push_back(capture::CameraSettings::FromConfig(c, config->studio));
   }
@@ -100,11 +105,49 @@ int RunCapture(const CaptureFlags& flags) {
                ? kExitUsage
                : kExitFailure;
   }
+  // The hardware trigger: a box on a serial port, or a simulated one wired to the sim cameras.
+  std::unique_ptr<sim::TriggerBoxSimulator> box_sim;
+  std::unique_ptr<sync::TriggerBox> box;
+  if (config->studio.trigger == TriggerMode::kHardware) {
+    std::string port = config->studio.trigger_box;
+    if (port == "sim") {
+      if (trigger_lines.size() != config->cameras.size()) {
+        std::cerr << "ensemble capture: a simulated trigger box fires only sim cameras; set "
+                     "studio.trigger_box to the box's serial port\n";
+        return kExitUsage;
+      }
+      sim::TriggerBoxSimOptions o;
+      o.on_pulse = [&trigger_lines](std::int64_t) {
+        for (sim::SimCamera* camera : trigger_lines) camera->TriggerLine();
+      };
+      auto started = sim::TriggerBoxSimulator::Start(o);
+      if (!started.ok()) {
+        std::cerr << "ensemble capture: " << started.status().message() << "\n";
+        return kExitFailure;
+      }
+      box_sim = std::move(*started);
+      port = box_sim->device_path();
+    }
+    auto opened = sync::TriggerBox::Open(port);
+    Status s = opened.ok() ? (*opened)->SetRate(config->studio.fps) : opened.status();
+    if (!s.ok()) {
+      std::cerr << "ensemble capture: " << s.message() << "\n";
+      return kExitFailure;
+    }
+    box = std::move(*opened);
+  }
   std::signal(SIGINT, [](int) { g_interrupted = true; });
   std::signal(SIGTERM, [](int) { g_interrupted = true; });
   if (Status s = (*pipeline)->Start(); !s.ok()) {
     std::cerr << "ensemble capture: " << s.message() << "\n";
     return kExitFailure;
+  }
+  if (box) {
+    if (Status s = box->Start(); !s.ok()) {
+      std::cerr << "ensemble capture: " << s.message() << "\n";
+      (void)(*pipeline)->Stop();
+      return kExitFailure;
+    }
   }
   std::cerr << "capture: " << config->cameras.size() << " cameras at " << config->studio.fps
             << " Hz (" << TriggerModeName(config->studio.trigger) << " trigger) for "
@@ -115,6 +158,10 @@ int RunCapture(const CaptureFlags& flags) {
       std::chrono::steady_clock::now() + std::chrono::duration<double>(flags.duration_s);
   while (!g_interrupted && std::chrono::steady_clock::now() < end)
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  std::optional<std::int64_t> pulses;
+  if (box) {
+    if (auto stopped = box->Stop(); stopped.ok()) pulses = *stopped;
+  }
   const auto report = (*pipeline)->Stop();
   if (!report.ok()) {
     std::cerr << "ensemble capture: " << report.status().message() << "\n";
@@ -133,6 +180,7 @@ int RunCapture(const CaptureFlags& flags) {
               << c.frames_shed << " shed, " << c.health.frames_underrun << " underruns, "
               << report->assembly.missing_per_camera.at(c.id) << " missing from sets\n";
   }
+  if (pulses) std::cout << "trigger box " << box->serial() << ": " << *pulses << " pulses\n";
   if (!report->take_dir.empty())
     std::cout << "recorded " << report->frame_sets_recorded << " frame sets to " << report->take_dir
               << "\n";

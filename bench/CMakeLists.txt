@@ -5,3 +5,7 @@ target_link_libraries(realism_bench PRIVATE ensemble_sim_checks)
 add_executable(render_bench sim/render_bench.cc)
 ensemble_target_defaults(render_bench)
 target_link_libraries(render_bench PRIVATE ensemble_simulators benchmark::benchmark)
+
+add_executable(throughput_bench capture/throughput_bench.cc)
+ensemble_target_defaults(throughput_bench)
+target_link_libraries(throughput_bench PRIVATE ensemble_capture)

@@ -168,9 +168,9 @@ Status CapturePipeline::Start() {
   sync::TriggerIndexOptions& indexing = impl.indexing;
   indexing.period_ns = static_cast<std::int64_t>(std::llround(1e9 / options_.studio.fps));
   // Trigger 0 is one period from now, when the cameras (started just below) and the software
-  // trigger expose first; free-running cameras move it onto their phase.
+  // trigger expose first; free-running or hardware-triggered cameras move it onto their phase.
   indexing.studio_epoch = HostNow() + indexing.period_ns;
-  if (options_.studio.trigger == TriggerMode::kFreeRun) {
+  if (options_.studio.trigger != TriggerMode::kSoftware) {  // no trigger of ours to place it
     indexing.free_run_epoch =
         std::make_shared<sync::FreeRunEpoch>(indexing.studio_epoch, indexing.period_ns);
   }

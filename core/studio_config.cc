@@ -138,6 +138,8 @@ std::vector<ConfigProblem> StudioConfig::Problems() const {
                                            std::to_string(studio.assembly_deadline_ms) +
                                            "; expected 1..10000 ms");
   }
+  if (studio.trigger_box.empty())
+    add("studio.trigger_box", "'studio.trigger_box' must be a serial port path or 'sim'");
   if (cameras.empty()) add("cameras", "'cameras' is empty; a studio needs at least one camera");
   const double period_us = std::isfinite(studio.fps) && studio.fps > 0 ? 1e6 / studio.fps : 0;
   std::set<CameraId> ids;
@@ -230,6 +232,8 @@ Result<StudioConfig> ParseStudioConfig(std::string_view yaml_text, std::string_v
     studio.Optional("name", &config.studio.name, "a string");
     studio.Optional("fps", &config.studio.fps, "a number (frames per second)");
     ReadEnum(studio, doc, "trigger", kTriggerNames, &config.studio.trigger, /*required=*/false);
+    studio.Optional("trigger_box", &config.studio.trigger_box,
+                    "a serial port path (/dev/ttyACM0) or 'sim'");
     studio.Optional("assembly_deadline_ms", &config.studio.assembly_deadline_ms,
                     "an integer number of milliseconds");
     studio.Finish();
@@ -287,6 +291,7 @@ std::string StudioConfigToYaml(const StudioConfig& config) {
   out << YAML::Key << "fps" << YAML::Value << config.studio.fps;
   out << YAML::Key << "trigger" << YAML::Value
       << std::string(TriggerModeName(config.studio.trigger));
+  out << YAML::Key << "trigger_box" << YAML::Value << config.studio.trigger_box;
   out << YAML::Key << "assembly_deadline_ms" << YAML::Value << config.studio.assembly_deadline_ms;
   out << YAML::EndMap;
   out << YAML::Key << "cameras" << YAML::Value << YAML::BeginSeq;

@@ -2,7 +2,8 @@
 // endpoints and where takes are recorded. Every option has a default that works on the
 // simulated studio.
 //
-//   studio:    {name, fps, trigger: software|free-run|hardware, assembly_deadline_ms}
+//   studio:    {name, fps, trigger: software|free-run|hardware, trigger_box,
+//               assembly_deadline_ms}
 //   cameras:   [{id, backend: aravis|v4l2|sim, address, width, height, pixel_format,
 //                exposure_us, gain_db}]
 //   transport: {frames, health}          ZeroMQ endpoints (inproc://, ipc://, tcp://)
@@ -44,6 +45,9 @@ struct StudioOptions {
   std::string name = "sim-studio";
   double fps = 25.0;
   TriggerMode trigger = TriggerMode::kSoftware;
+  // With trigger: hardware, the trigger box's serial port (sync/trigger_box.h), or "sim" for a
+  // simulated box that fires the sim cameras.
+  std::string trigger_box = "sim";
   // How long after a trigger the assembler waits for the last camera before emitting the frame
   // set as incomplete.
   int assembly_deadline_ms = 40;

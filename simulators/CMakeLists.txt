@@ -6,7 +6,8 @@ add_library(ensemble_simulators
 )
 ensemble_target_defaults(ensemble_simulators)
 target_link_libraries(ensemble_simulators PUBLIC ensemble_core)
-target_sources(ensemble_simulators PRIVATE renderer.cc scene_spec.cc sim_camera.cc studio_sim.cc textures.cc)
+target_sources(ensemble_simulators PRIVATE renderer.cc scene_spec.cc sim_camera.cc studio_sim.cc textures.cc
+                                           trigger_box_sim.cc)
 target_link_libraries(ensemble_simulators PUBLIC ensemble_capture)
 target_link_libraries(ensemble_simulators PUBLIC opencv_aruco opencv_imgcodecs)
 target_compile_definitions(ensemble_simulators PRIVATE ENSEMBLE_SOURCE_DIR="${ENSEMBLE_ROOT}")

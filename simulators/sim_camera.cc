@@ -46,10 +46,6 @@ Status SimCamera::Configure(const capture::CameraSettings& settings) {
                            " " + std::string(PixelFormatName(info.pixel_format)) + " from '" +
                            take_->dir() + "'; render a take with the size and format you want");
   }
-  if (settings.trigger == TriggerMode::kHardware) {
-    return InvalidArgument(ToString(id_) +
-                           ": simulated cameras have no trigger input; use software or free-run");
-  }
   settings_ = settings;
   return Status::Ok();
 }
@@ -84,12 +80,21 @@ bool SimCamera::running() const {
 }
 
 Status SimCamera::SoftwareTrigger() {
+  return Trigger(TriggerMode::kSoftware);
+}
+
+void SimCamera::TriggerLine() {
+  (void)Trigger(TriggerMode::kHardware);
+}
+
+Status SimCamera::Trigger(TriggerMode source) {
   {
     std::lock_guard lock(mutex_);
     if (!running_)
       return FailedPrecondition(ToString(id_) + ": start the camera before triggering it");
-    if (settings_.trigger != TriggerMode::kSoftware) {
-      return FailedPrecondition(ToString(id_) + " is not configured for software triggers");
+    if (settings_.trigger != source) {
+      return FailedPrecondition(ToString(id_) + " is not configured for " +
+                                std::string(TriggerModeName(source)) + " triggers");
     }
     if (pending_triggers_ > 0) {
       ++health_.triggers_missed;  // the previous trigger has not started its exposure yet
@@ -107,7 +112,7 @@ void SimCamera::Run() {
   auto next = std::chrono::steady_clock::now();
   std::unique_lock lock(mutex_);
   while (!stop_) {
-    if (settings_.trigger == TriggerMode::kSoftware) {
+    if (settings_.trigger != TriggerMode::kFreeRun) {
       wake_.wait(lock, [&] { return stop_ || pending_triggers_ > 0; });
       if (stop_) break;
       pending_triggers_ = 0;  // consumed as the exposure starts; the next one may come now
@@ -116,7 +121,7 @@ void SimCamera::Run() {
       if (wake_.wait_until(lock, next, [&] { return stop_; })) break;
     }
     const auto exposure_start =
-        settings_.trigger == TriggerMode::kSoftware ? std::chrono::steady_clock::now() : next;
+        settings_.trigger != TriggerMode::kFreeRun ? std::chrono::steady_clock::now() : next;
     lock.unlock();
     Expose(exposure_start);
     lock.lock();

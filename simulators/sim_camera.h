@@ -37,11 +37,15 @@ class SimCamera final : public capture::Camera {
   bool running() const override;
   Result<std::optional<Frame>> NextFrame(std::chrono::milliseconds timeout) override;
   Status SoftwareTrigger() override;
+  // A pulse on the camera's trigger input (TriggerMode::kHardware): from a trigger box. A
+  // pulse while the previous exposure has not started is missed and counted.
+  void TriggerLine();
   capture::CameraHealth health() const override;
 
  private:
   SimCamera() = default;
   void Run();
+  Status Trigger(TriggerMode source);
   // One frame into the pool (called by the thread, lock not held). A free-running sensor's
   // exposure is clocked by the device, so its timestamp is the scheduled time, not the wake-up.
   void Expose(std::chrono::steady_clock::time_point exposure_start);

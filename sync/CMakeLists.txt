@@ -2,6 +2,7 @@ add_library(ensemble_sync
   assembler.cc
   clock_model.cc
   frame_id.cc
+  trigger_box.cc
   trigger_index.cc
 )
 ensemble_target_defaults(ensemble_sync)

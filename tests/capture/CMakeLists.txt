@@ -13,6 +13,7 @@ target_compile_definitions(ensemble_fake_gige
 
 ensemble_test(capture_test SOURCES camera_conformance_test.cc pipeline_test.cc
               LIBS ensemble_capture ensemble_simulators ensemble_fake_gige)
+add_dependencies(capture_test fake_gige_studio)
 
 # Runs fake GigE Vision studios for half a minute each: one at a time (a capture host runs one
 # studio), and kept out of the sanitizer pass.

@@ -71,8 +71,10 @@ Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenAravisFake() {
   static testing::LoopbackAddress loopback(address);
   static testing::ReceiveBufferLimit receive_buffer(8 << 20);
   if (!loopback.ok()) return Unavailable("could not add " + address + " to lo");
-  static testing::FakeGigECamera fake(address, "CONF" + std::to_string(pid), 7);
-  if (!fake.running()) return Unavailable("the fake camera did not start on " + address);
+  // In a process of its own at real-time priority: its frame clock keeps time under CI's load.
+  static testing::FakeGigEProcess fake({address});
+  static const bool started = fake.Start();
+  if (!started) return Unavailable("the fake camera did not start on " + address);
   AravisOptions options;
   options.disable_packet_socket = true;  // loopback, as root
   ENSEMBLE_ASSIGN_OR_RETURN(auto camera, AravisCamera::Open(CameraId(7), address, options));
@@ -190,7 +192,7 @@ TEST_P(Conformance, SettingsAreCheckedAndOnlyChangeWhileStopped) {
 }
 
 // The sim device clock is exact and runs 30 ppm fast; the fake stamps frames with the host clock
-// when its thread wakes up.
+// when its (real-time) thread wakes up.
 INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
                          ::testing::Values(Backend{"sim", 40.0 * (1 + 30e-6), 0.01, OpenSim},
                                            Backend{"aravis_fake", 40.0, 5.0, OpenAravisFake}),
@@ -202,9 +204,6 @@ TEST(SimCamera, RefusesWhatItCannotDo) {
   CameraSettings other = opened->second;
   other.width_px = 640;
   EXPECT_NE(opened->first->Configure(other).message().find("render a take"), std::string::npos);
-  other = opened->second;
-  other.trigger = TriggerMode::kHardware;
-  EXPECT_FALSE(opened->first->Configure(other).ok());
   EXPECT_FALSE(opened->first->SoftwareTrigger().ok());  // not started
 }
 

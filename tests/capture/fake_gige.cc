@@ -130,10 +130,12 @@ bool FakeGigECamera::running() const {
   return fake_ != nullptr && arv_gv_fake_camera_is_running(static_cast<ArvGvFakeCamera*>(fake_));
 }
 
-FakeGigEProcess::FakeGigEProcess(int first_host, int count, double lost_ratio) {
-  argv_ = {ENSEMBLE_FAKE_GIGE_STUDIO, "--first-host", std::to_string(first_host), "--count",
-           std::to_string(count),     "--lost-ratio", std::to_string(lost_ratio)};
-  for (int c = 0; c < count; ++c) addresses_.push_back("127.0.0." + std::to_string(first_host + c));
+FakeGigEProcess::FakeGigEProcess(std::vector<std::string> addresses, double lost_ratio)
+    : addresses_(std::move(addresses)) {
+  std::string list;
+  for (const std::string& a : addresses_) list += (list.empty() ? "" : ",") + a;
+  argv_ = {ENSEMBLE_FAKE_GIGE_STUDIO, "--addresses", list, "--lost-ratio",
+           std::to_string(lost_ratio)};
 }
 
 FakeGigEProcess::~FakeGigEProcess() {

@@ -75,10 +75,11 @@ class FakeGigECamera {
 
 // Pattern fake cameras in a child process (`fake_gige_studio`, at real-time priority): cameras
 // are hardware of their own, whose frame clocks keep time while the host under test is loaded,
-// and which a test can kill. `count` cameras at 127.0.0.first.., packets lost at `lost_ratio`.
+// and which a test can kill. Camera k (from 0) at addresses[k], with seed k + 1; packets lost
+// at `lost_ratio`.
 class FakeGigEProcess {
  public:
-  FakeGigEProcess(int first_host, int count, double lost_ratio = 0.0);
+  explicit FakeGigEProcess(std::vector<std::string> addresses, double lost_ratio = 0.0);
   ~FakeGigEProcess();
   bool Start();  // waits until the cameras answer
   void Kill();   // SIGKILL, like a power cut

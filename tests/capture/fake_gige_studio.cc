@@ -1,11 +1,12 @@
-// `fake_gige_studio --first-host N --count K [--lost-ratio R] [--prefix S]`: Aravis fake GigE
-// Vision cameras at 127.0.0.N.., in a process of their own at real-time priority, as cameras are
-// hardware of their own: their frame clocks do not wait for the host under test. Their pixels
-// are the pattern of fake_gige.h (camera k has seed k + 1). Prints "ready" once every camera
+// `fake_gige_studio --addresses A,B,.. [--lost-ratio R]`: Aravis fake GigE Vision cameras at
+// those addresses (serial GV<last octet>), in a process of their own at real-time priority, as
+// cameras are hardware of their own: their frame clocks do not wait for the host under test. Their
+// pixels are the pattern of fake_gige.h (camera k has seed k + 1). Prints "ready" once every camera
 // listens, and runs until its standard input closes or it is killed.
 #include <sched.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -16,20 +17,20 @@
 #include "tests/capture/fake_gige.h"
 
 int main(int argc, char** argv) {
-  int first = 2, count = 1;
+  std::vector<std::string> addresses;
   double lost_ratio = 0;
-  std::string prefix = "GV";
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--first-host")
-      first = std::atoi(argv[i + 1]);
-    else if (flag == "--count")
-      count = std::atoi(argv[i + 1]);
-    else if (flag == "--lost-ratio")
+    if (flag == "--addresses") {
+      const std::string list = argv[i + 1];
+      for (std::size_t at = 0; at <= list.size();) {
+        const std::size_t comma = std::min(list.find(',', at), list.size());
+        addresses.push_back(list.substr(at, comma - at));
+        at = comma + 1;
+      }
+    } else if (flag == "--lost-ratio") {
       lost_ratio = std::atof(argv[i + 1]);
-    else if (flag == "--prefix")
-      prefix = argv[i + 1];
-    else {
+    } else {
       std::fprintf(stderr, "fake_gige_studio: unknown flag %s\n", argv[i]);
       return 2;
     }
@@ -41,10 +42,10 @@ int main(int argc, char** argv) {
   if (sched_setscheduler(0, SCHED_FIFO, &priority) != 0)
     std::fprintf(stderr, "fake_gige_studio: no real-time priority (%s)\n", std::strerror(errno));
   std::vector<std::unique_ptr<ensemble::testing::FakeGigECamera>> fakes;
-  for (int c = 0; c < count; ++c) {
-    const std::string address = "127.0.0." + std::to_string(first + c);
+  for (std::size_t c = 0; c < addresses.size(); ++c) {
+    const std::string& address = addresses[c];
     fakes.push_back(std::make_unique<ensemble::testing::FakeGigECamera>(
-        address, prefix + std::to_string(first + c), c + 1, lost_ratio));
+        address, "GV" + address.substr(address.rfind('.') + 1), c + 1, lost_ratio));
     if (!fakes.back()->running()) {
       std::fprintf(stderr, "fake_gige_studio: no camera at %s (is the address on lo?)\n",
                    address.c_str());

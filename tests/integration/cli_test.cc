@@ -1,12 +1,19 @@
 // The `ensemble` binary as a user runs it: help, version, config errors and the demo.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "core/calibration_io.h"
 #include "core/studio_config.h"
@@ -44,6 +51,7 @@ class Cli : public ::testing::Test {
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  void MakeSmallSimStudio();
   std::filesystem::path dir_;
 };
 
@@ -143,7 +151,8 @@ TEST_F(Cli, SimRenderWritesATakeThatTheTakeToolsRead) {
 namespace ensemble {
 namespace {
 
-TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
+// A rendered take `src` of 3 small cameras and `small.yaml`, a default config for them.
+void Cli::MakeSmallSimStudio() {
   ASSERT_EQ(
       Ensemble("sim render --scenario highfive --frames 3 --cameras 3 --width 320 --height 240 "
                "--no-truth-frames --out " +
@@ -157,13 +166,19 @@ TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
     config.assign(std::istreambuf_iterator<char>(in), {});
   }
   // A set may wait 250 ms for its last frame: CI runs tests in parallel (latency is bench/'s).
+  // Health goes to this test's own socket.
   for (auto [from, to] : {std::pair<std::string, std::string>{"width: 1600", "width: 320"},
                           {"height: 1200", "height: 240"},
-                          {"assembly_deadline_ms: 40", "assembly_deadline_ms: 250"}}) {
+                          {"assembly_deadline_ms: 40", "assembly_deadline_ms: 250"},
+                          {"ipc:///tmp/ensemble-health.ipc", "ipc://" + Path("health.ipc")}}) {
     for (auto pos = config.find(from); pos != std::string::npos; pos = config.find(from))
       config.replace(pos, from.size(), to);
   }
   std::ofstream(Path("small.yaml")) << config;
+}
+
+TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
+  ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
   const CliRun run =
       Ensemble("capture --config " + Path("small.yaml") + " --duration 1.5 --sim-take " +
                Path("src") + " --record " + Path("rec"));
@@ -175,6 +190,48 @@ TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
   const CliRun no_take = Ensemble("capture --config " + Path("small.yaml") + " --duration 1");
   EXPECT_EQ(no_take.exit_code, 2);
   EXPECT_THAT(no_take.output, HasSubstr("--sim-take"));
+}
+
+TEST_F(Cli, ARecorderKilledMidTakeLeavesEveryFullyWrittenFrameToRecover) {
+  ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDERR_FILENO);
+    ::execl(ENSEMBLE_BIN, ENSEMBLE_BIN, "capture", "--config", Path("small.yaml").c_str(),
+            "--duration", "60", "--sim-take", Path("src").c_str(), "--record", Path("rec").c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  // Status from the running daemon, then the kill while frames are being written.
+  const CliRun status = Ensemble("status --timeout 10 --endpoint ipc://" + Path("health.ipc"));
+  EXPECT_EQ(status.exit_code, 0) << status.output;
+  EXPECT_THAT(status.output, HasSubstr("cam2    ok"));
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  ASSERT_EQ(::waitpid(pid, nullptr, 0), pid);
+
+  // Every record wholly on disk before the kill: header and pixels.
+  const std::uintmax_t record_bytes = 84 + 320 * 240;
+  std::vector<std::uintmax_t> complete_records;
+  for (int c = 0; c < 3; ++c) {
+    const auto size =
+        std::filesystem::file_size(Path("rec/cameras/cam" + std::to_string(c) + ".frames"));
+    complete_records.push_back(size / record_bytes);
+    EXPECT_GE(size / record_bytes, 25u) << "cam" << c << " recorded too little to test";
+  }
+  const CliRun recover = Ensemble("take recover " + Path("rec"));
+  ASSERT_EQ(recover.exit_code, 0) << recover.output;
+  EXPECT_EQ(Ensemble("take verify " + Path("rec")).exit_code, 0);
+  const CliRun info = Ensemble("take info --json " + Path("rec"));
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  const auto json = nlohmann::json::parse(info.output);
+  for (int c = 0; c < 3; ++c) {
+    const auto& camera = json.at("cameras").at(c);
+    EXPECT_EQ(camera.at("frames").get<std::uintmax_t>() + camera.at("missing").size(),
+              json.at("frame_count").get<std::uintmax_t>());
+    EXPECT_EQ(camera.at("frames").get<std::uintmax_t>(), complete_records[c]) << "cam" << c;
+  }
 }
 
 }  // namespace
