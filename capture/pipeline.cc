@@ -42,6 +42,7 @@ struct CameraCounters {
 struct CapturePipeline::Impl {
   zmq::context_t context{1};
   zmq::socket_t pull{context, zmq::socket_type::pull};
+  std::string frames_endpoint;  // as bound
   zmq::socket_t health_pub{context, zmq::socket_type::pub};
   bool publishing = false;
   std::vector<zmq::socket_t> push;  // one per camera thread: sockets are not thread-safe
@@ -117,7 +118,9 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   impl.assembler =
       std::make_unique<sync::FrameSetAssembler>(assembly, [&impl](sync::FrameSet&& set) {
         // From the reception of the set's last frame (by its camera thread) to the set's emission.
-        std::int64_t last_received = set.last_member_host_ns.ns();
+        // (The assembler's own arrival time, last_member_host_ns, would leave ZeroMQ out.)
+        std::int64_t last_received = set.frames.empty() ? set.last_member_host_ns.ns()
+                                                        : std::numeric_limits<std::int64_t>::min();
         for (const Frame& f : set.frames)
           last_received = std::max(last_received, f.meta.host_ns.ns());
         const double latency_ms = (set.emitted_host_ns.ns() - last_received) * 1e-6;
@@ -136,6 +139,8 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   try {
     impl.pull.set(zmq::sockopt::rcvhwm, 4000);
     impl.pull.bind(options.frames_endpoint);
+    // What a wildcard ("tcp://127.0.0.1:*") was bound to, for the senders to connect to.
+    impl.frames_endpoint = impl.pull.get(zmq::sockopt::last_endpoint);
   } catch (const zmq::error_t& e) {
     return Unavailable("cannot bind '" + options.frames_endpoint + "': " + e.what());
   }
@@ -178,7 +183,7 @@ Status CapturePipeline::Start() {
     impl.indexers.emplace_back(indexing);
     impl.push.emplace_back(impl.context, zmq::socket_type::push);
     impl.push.back().set(zmq::sockopt::sndhwm, 200);
-    impl.push.back().connect(options_.frames_endpoint);
+    impl.push.back().connect(impl.frames_endpoint);
   }
   for (auto& camera : cameras_) ENSEMBLE_RETURN_IF_ERROR(camera->Start());
   impl.started = true;

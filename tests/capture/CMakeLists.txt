@@ -11,7 +11,7 @@ target_link_libraries(fake_gige_studio PRIVATE ensemble_fake_gige)
 target_compile_definitions(ensemble_fake_gige
                            PRIVATE ENSEMBLE_FAKE_GIGE_STUDIO="$<TARGET_FILE:fake_gige_studio>")
 
-ensemble_test(capture_test SOURCES camera_conformance_test.cc pipeline_test.cc
+ensemble_test(capture_test SOURCES camera_conformance_test.cc fake_v4l2.cc pipeline_test.cc
               LIBS ensemble_capture ensemble_simulators ensemble_fake_gige)
 add_dependencies(capture_test fake_gige_studio)
 

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
@@ -315,6 +316,9 @@ TEST_F(AravisStudio, AKilledCameraIsReportedWithinASecondAndReopenedWhenItComesB
          steady_clock::now() - restarted_at < std::chrono::seconds(10))
     std::this_thread::sleep_for(milliseconds(10));
   EXPECT_TRUE(pipeline->Health().cameras[2].connected) << "not re-opened 10 s after it came back";
+  std::printf("killed camera reported after %.3f s, re-opened %.3f s after it came back\n",
+              reported_after_s,
+              std::chrono::duration<double>(steady_clock::now() - restarted_at).count());
   std::this_thread::sleep_for(std::chrono::seconds(2));
   auto report = pipeline->Stop();
   ASSERT_TRUE(report.ok()) << report.status().ToString();

@@ -9,10 +9,13 @@
 
 #include "capture/aravis_camera.h"
 #include "capture/camera.h"
+#include "capture/usb_devices.h"
+#include "capture/v4l2_camera.h"
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 #include "sync/frame_id.h"
 #include "tests/capture/fake_gige.h"
+#include "tests/capture/fake_v4l2.h"
 
 namespace ensemble::capture {
 namespace {
@@ -24,6 +27,7 @@ struct Backend {
   double device_period_tolerance_ms = 0.01;
   // A fresh camera and the settings it supports, or a status to skip with.
   std::function<Result<std::pair<std::unique_ptr<Camera>, CameraSettings>>()> open;
+  bool has_software_trigger = true;
 
   friend void PrintTo(const Backend& backend, std::ostream* os) { *os << backend.name; }
 };
@@ -84,6 +88,22 @@ Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenAravisFake() {
   return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
 }
 
+// A UVC camera as the kernel's V4L2 API presents it, through the userspace fake.
+testing::FakeV4l2Device& FakeUvc() {
+  static testing::FakeV4l2Device device;
+  return device;
+}
+
+Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenV4l2Fake() {
+  std::shared_ptr<V4l2Io> io(&FakeUvc(), [](V4l2Io*) {});
+  ENSEMBLE_ASSIGN_OR_RETURN(auto camera, V4l2Camera::Open(CameraId(7), "/dev/video-fake", io));
+  CameraSettings settings;
+  settings.width_px = 640;
+  settings.height_px = 480;
+  settings.pixel_format = PixelFormat::kMono8;
+  return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
+}
+
 class Conformance : public ::testing::TestWithParam<Backend> {
  protected:
   void SetUp() override {
@@ -139,6 +159,11 @@ TEST_P(Conformance, FreeRunDeliversEveryFrameAtTheRateWithContiguousIdsAndTimest
 }
 
 TEST_P(Conformance, SoftwareTriggerGivesOneFramePerTriggerAndNoneWithout) {
+  if (!GetParam().has_software_trigger) {
+    settings_.trigger = TriggerMode::kSoftware;
+    EXPECT_FALSE(camera_->Configure(settings_).ok());
+    GTEST_SKIP() << GetParam().name << " cameras have no trigger";
+  }
   settings_.trigger = TriggerMode::kSoftware;
   ASSERT_TRUE(camera_->Configure(settings_).ok());
   ASSERT_TRUE(camera_->Start().ok());
@@ -164,7 +189,8 @@ TEST_P(Conformance, AFullPoolCountsUnderrunsInsteadOfBlocking) {
   ASSERT_TRUE(camera_->Configure(settings_).ok());
   ASSERT_TRUE(camera_->Start().ok());
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // ~12 frames, nobody consuming
-  const std::vector<Frame> frames = Collect(std::chrono::milliseconds(30));
+  // Long enough for a frame after the pooled ones: V4L2 shows its drops as a sequence gap.
+  const std::vector<Frame> frames = Collect(std::chrono::milliseconds(100));
   ASSERT_TRUE(camera_->Stop().ok());
   const CameraHealth h = camera_->health();
   EXPECT_GE(frames.size(), 2u);
@@ -195,7 +221,8 @@ TEST_P(Conformance, SettingsAreCheckedAndOnlyChangeWhileStopped) {
 // when its (real-time) thread wakes up.
 INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
                          ::testing::Values(Backend{"sim", 40.0 * (1 + 30e-6), 0.01, OpenSim},
-                                           Backend{"aravis_fake", 40.0, 5.0, OpenAravisFake}),
+                                           Backend{"aravis_fake", 40.0, 5.0, OpenAravisFake},
+                                           Backend{"v4l2_fake", 40.0, 1.0, OpenV4l2Fake, false}),
                          [](const auto& param_info) { return param_info.param.name; });
 
 TEST(SimCamera, RefusesWhatItCannotDo) {
@@ -205,6 +232,77 @@ TEST(SimCamera, RefusesWhatItCannotDo) {
   other.width_px = 640;
   EXPECT_NE(opened->first->Configure(other).message().find("render a take"), std::string::npos);
   EXPECT_FALSE(opened->first->SoftwareTrigger().ok());  // not started
+}
+
+TEST(V4l2Camera, RefusesWhatTheDriverAdjustsNamingWhatItOffers) {
+  auto opened = OpenV4l2Fake();
+  ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+  Camera& camera = *opened->first;
+  EXPECT_NE(camera.description().find("Fake UVC Camera"), std::string::npos);
+  CameraSettings s = opened->second;
+  s.width_px = 5000;
+  const Status too_wide = camera.Configure(s);
+  EXPECT_EQ(too_wide.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(too_wide.message().find("5000x480 Mono8 is impossible: the driver offers 640x480"),
+            std::string::npos)
+      << too_wide.message();
+  s = opened->second;
+  s.pixel_format = PixelFormat::kRGB8;
+  EXPECT_NE(camera.Configure(s).message().find("offers 640x480 GREY"), std::string::npos);
+  s = opened->second;
+  s.fps = 60;
+  s.exposure_us = 1000;
+  EXPECT_NE(camera.Configure(s).message().find("the driver offers 30"), std::string::npos);
+  s = opened->second;
+  s.width_px = 320;
+  s.height_px = 240;
+  s.pixel_format = PixelFormat::kBayerGR8;
+  EXPECT_TRUE(camera.Configure(s).ok());
+}
+
+TEST(V4l2Camera, AnUnpluggedCameraIsReportedAndReopenedWhenItComesBack) {
+  auto opened = OpenV4l2Fake();
+  ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+  Camera& camera = *opened->first;
+  ASSERT_TRUE(camera.Configure(opened->second).ok());
+  ASSERT_TRUE(camera.Start().ok());
+  auto none = camera.NextFrame(std::chrono::milliseconds(0));  // nothing done yet: EAGAIN
+  ASSERT_TRUE(none.ok());
+  auto first = camera.NextFrame(std::chrono::milliseconds(200));
+  ASSERT_TRUE(first.ok() && first->has_value());
+  EXPECT_EQ((*first)->image.width_px(), 640);
+
+  FakeUvc().Unplug();
+  auto gone = camera.NextFrame(std::chrono::milliseconds(200));
+  ASSERT_FALSE(gone.ok());
+  EXPECT_NE(gone.status().message().find("unplugged"), std::string::npos)
+      << gone.status().message();
+  EXPECT_EQ(camera.health().disconnects, 1);
+  EXPECT_FALSE(camera.Reopen().ok());  // still away
+
+  FakeUvc().Replug();
+  ASSERT_TRUE(camera.Reopen().ok());
+  ASSERT_TRUE(camera.Start().ok());
+  auto again = camera.NextFrame(std::chrono::milliseconds(200));
+  ASSERT_TRUE(again.ok() && again->has_value()) << again.status().ToString();
+  ASSERT_TRUE(camera.Stop().ok());
+}
+
+TEST(UsbDevices, AreToldApartByTheirIdsAndInterfaceClasses) {
+  const UsbInterfaceClass video{0x0e, 0x01, 0x00}, audio{0x01, 0x01, 0x00};
+  const UsbInterfaceClass u3v_control{0xef, 0x05, 0x00}, mass_storage{0x08, 0x06, 0x50};
+  EXPECT_EQ(ClassifyUsbDevice(0x046d, 0x0825, {video, audio}), UsbKind::kUvcCamera);
+  EXPECT_EQ(ClassifyUsbDevice(0x1ab2, 0x0001, {u3v_control, video}), UsbKind::kUsb3VisionCamera);
+  EXPECT_EQ(ClassifyUsbDevice(kTriggerBoxVendorId, kTriggerBoxProductId, {{0x02, 0x02, 0x01}}),
+            UsbKind::kTriggerBox);
+  EXPECT_EQ(ClassifyUsbDevice(0x0781, 0x5581, {mass_storage}), UsbKind::kOther);
+  // On this host (CI has no USB bus at all): a list, or the reason there is none.
+  const auto devices = ListUsbDevices();
+  if (!devices.ok()) {
+    EXPECT_NE(devices.status().message().find("libusb"), std::string::npos);
+  } else {
+    for (const UsbDeviceInfo& d : *devices) EXPECT_FALSE(d.port_path.empty());
+  }
 }
 
 }  // namespace

@@ -16,7 +16,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class PipelineTest : public ::testing::TestWithParam<TriggerMode> {
+// A trigger mode and the ZeroMQ transport between the camera threads and the assembler.
+using PipelineParam = std::pair<TriggerMode, std::string>;
+
+class PipelineTest : public ::testing::TestWithParam<PipelineParam> {
  protected:
   void SetUp() override {
     base_ = fs::temp_directory_path() / ("ensemble-pipeline-" + std::to_string(::getpid()));
@@ -50,16 +53,18 @@ TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
     CameraSettings s;
     s.width_px = 320;
     s.height_px = 240;
-    s.trigger = GetParam();
+    s.trigger = GetParam().first;
     settings.push_back(s);
   }
   PipelineOptions options;
-  options.studio.trigger = GetParam();
+  options.studio.trigger = GetParam().first;
   // What is tested is that nothing is lost or mixed; CI runs tests in parallel on two cores, so
   // a set may wait 250 ms for its last frame (latency is measured in bench/, not here).
   options.studio.assembly_deadline_ms = 250;
   options.record_dir = (base_ / "recorded").string();
-  options.frames_endpoint = "inproc://pipeline-test";
+  options.frames_endpoint = GetParam().second == "ipc" ? "ipc://" + (base_ / "frames.ipc").string()
+                            : GetParam().second == "tcp" ? "tcp://127.0.0.1:*"
+                                                         : "inproc://pipeline-test";
   auto pipeline = CapturePipeline::Create(std::move(cameras), settings, options).value();
   ASSERT_TRUE(pipeline->Start().ok());
   std::this_thread::sleep_for(std::chrono::milliseconds(2000));
@@ -109,11 +114,15 @@ TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Triggers, PipelineTest,
-                         ::testing::Values(TriggerMode::kFreeRun, TriggerMode::kSoftware),
+                         ::testing::Values(PipelineParam{TriggerMode::kFreeRun, "inproc"},
+                                           PipelineParam{TriggerMode::kSoftware, "inproc"},
+                                           PipelineParam{TriggerMode::kFreeRun, "ipc"},
+                                           PipelineParam{TriggerMode::kSoftware, "tcp"}),
                          [](const auto& param_info) {
-                           return param_info.param == TriggerMode::kFreeRun
-                                      ? std::string("FreeRun")
-                                      : std::string("Software");
+                           return std::string(param_info.param.first == TriggerMode::kFreeRun
+                                                  ? "FreeRun"
+                                                  : "Software") +
+                                  "_" + param_info.param.second;
                          });
 
 }  // namespace

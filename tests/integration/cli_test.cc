@@ -165,11 +165,12 @@ void Cli::MakeSmallSimStudio() {
     std::ifstream in(Path("studio.yaml"));
     config.assign(std::istreambuf_iterator<char>(in), {});
   }
-  // A set may wait 250 ms for its last frame: CI runs tests in parallel (latency is bench/'s).
+  // A set may wait 1 s for its last frame: CI runs tests in parallel, under ASan too (latency is
+  // bench/'s).
   // Health goes to this test's own socket.
   for (auto [from, to] : {std::pair<std::string, std::string>{"width: 1600", "width: 320"},
                           {"height: 1200", "height: 240"},
-                          {"assembly_deadline_ms: 40", "assembly_deadline_ms: 250"},
+                          {"assembly_deadline_ms: 40", "assembly_deadline_ms: 1000"},
                           {"ipc:///tmp/ensemble-health.ipc", "ipc://" + Path("health.ipc")}}) {
     for (auto pos = config.find(from); pos != std::string::npos; pos = config.find(from))
       config.replace(pos, from.size(), to);
