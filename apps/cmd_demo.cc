@@ -152,7 +152,7 @@ Result<nlohmann::json> StageTransport(const std::string& take) {
     ENSEMBLE_ASSIGN_OR_RETURN(const Frame decoded, wire::DecodeFrame(received->metadata_bytes(),
                                                                      received->payload_bytes()));
     bytes += decoded.image.size_bytes();
-    if (decoded.meta == frame.meta && decoded.image.bytes() == frame.image.bytes()) ++matched;
+    if (decoded.meta == frame.meta && SamePixels(decoded.image, frame.image)) ++matched;
   }
   const double seconds = static_cast<double>(MonotonicNowNs() - start_ns) * 1e-9;
   const std::size_t cameras = reader->manifest().cameras.size();

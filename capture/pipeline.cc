@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <deque>
 #include <limits>
 #include <mutex>
@@ -16,6 +17,7 @@ namespace ensemble::capture {
 
 namespace {
 constexpr auto kStartWait = std::chrono::seconds(2);
+constexpr std::size_t kMaxQueuedSets = 50;  // 2 s at 25 Hz
 }  // namespace
 
 Status PipelineOptions::Validate() const {
@@ -75,7 +77,15 @@ struct CapturePipeline::Impl {
   std::thread trigger_thread, assembler_thread;
   std::mutex report_mutex;
   PipelineReport report;
-  Status record_status;
+  // The recorder thread appends the sets the assembler queues: disk writes never hold up
+  // assembly. A queue beyond kMaxQueuedSets (the disk cannot keep up) drops sets, counted.
+  std::thread recorder_thread;
+  std::mutex record_mutex;
+  std::condition_variable record_ready;
+  std::deque<sync::FrameSet> record_queue;
+  bool stop_recorder = false;
+  std::atomic<std::int64_t> sets_recorded{0}, sets_not_recorded{0};
+  Status record_status;  // the recorder thread's
   std::optional<std::int64_t> first_trigger;
   bool started = false;
 };
@@ -127,14 +137,17 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
         impl.report.assembly_latency_ms.push_back(latency_ms);
         impl.recent_latency_ms.push_back(latency_ms);
         if (impl.recent_latency_ms.size() > 500) impl.recent_latency_ms.pop_front();
-        if (!impl.writer || !impl.record_status.ok()) return;
-        if (!impl.first_trigger) impl.first_trigger = set.meta.trigger_index.value();
-        const FrameIndex index(set.meta.trigger_index.value() - *impl.first_trigger);
-        for (const Frame& frame : set.frames) {
-          Status s = impl.writer->Append(index, frame);
-          if (!s.ok()) impl.record_status = s;
+        if (!impl.writer) return;
+        {
+          std::lock_guard lock(impl.record_mutex);
+          if (impl.record_queue.size() >= kMaxQueuedSets) {
+            if (impl.sets_not_recorded++ == 0)
+              log::Get("capture")->error("the recorder does not keep up; frame sets are dropped");
+            return;
+          }
+          impl.record_queue.push_back(std::move(set));
         }
-        ++impl.report.frame_sets_recorded;
+        impl.record_ready.notify_one();
       });
   try {
     impl.pull.set(zmq::sockopt::rcvhwm, 4000);
@@ -190,6 +203,7 @@ Status CapturePipeline::Start() {
   impl.started_at = impl.last_health = std::chrono::steady_clock::now();
   UpdateHealth();
   impl.assembler_thread = std::thread([this] { AssemblerLoop(); });
+  if (impl.writer) impl.recorder_thread = std::thread([this] { RecorderLoop(); });
   for (std::size_t i = 0; i < cameras_.size(); ++i)
     impl.camera_threads.emplace_back([this, i] { CameraLoop(i); });
   if (options_.studio.trigger == TriggerMode::kSoftware)
@@ -327,7 +341,7 @@ void CapturePipeline::UpdateHealth() {
     h.latency_p50_ms = latency[latency.size() / 2];
     h.latency_p99_ms = latency[static_cast<std::size_t>(0.99 * (latency.size() - 1))];
   }
-  h.frame_sets_recorded = impl.report.frame_sets_recorded;
+  h.frame_sets_recorded = impl.sets_recorded;
   h.take_dir = impl.report.take_dir;
   impl.last_health = now;
   if (impl.publishing)
@@ -341,13 +355,41 @@ StudioHealth CapturePipeline::Health() const {
   return impl_->health;
 }
 
+void CapturePipeline::RecorderLoop() {
+  Impl& impl = *impl_;
+  while (true) {
+    sync::FrameSet set;
+    {
+      std::unique_lock lock(impl.record_mutex);
+      impl.record_ready.wait(lock,
+                             [&] { return impl.stop_recorder || !impl.record_queue.empty(); });
+      if (impl.record_queue.empty()) return;  // stopping, and all written
+      set = std::move(impl.record_queue.front());
+      impl.record_queue.pop_front();
+    }
+    if (!impl.record_status.ok()) continue;
+    if (!impl.first_trigger) impl.first_trigger = set.meta.trigger_index.value();
+    const FrameIndex index(set.meta.trigger_index.value() - *impl.first_trigger);
+    for (const Frame& frame : set.frames) {
+      if (Status s = impl.writer->Append(index, frame); !s.ok()) {
+        log::Get("capture")->error("recording stopped: {}", s.message());
+        impl.record_status = s;
+        break;
+      }
+    }
+    ++impl.sets_recorded;
+  }
+}
+
 void CapturePipeline::AssemblerLoop() {
   Impl& impl = *impl_;
   while (true) {
     auto received = ReceiveMessage(impl.pull, std::chrono::milliseconds(10));
     const HostNs now = HostNow();
     if (received.ok() && received->has_value()) {
-      auto frame = wire::DecodeFrame((*received)->metadata_bytes(), (*received)->payload_bytes());
+      // The image adopts the message's payload: on inproc, the camera thread's own buffer.
+      auto message = std::make_shared<ReceivedMessage>(std::move(**received));
+      auto frame = wire::DecodeFrame(message->metadata_bytes(), message->payload_bytes(), message);
       if (frame.ok()) {
         impl.assembler->Add(std::move(*frame), now);
       } else {
@@ -376,6 +418,16 @@ Result<PipelineReport> CapturePipeline::Stop() {
   for (auto& camera : cameras_) (void)camera->Stop();
   impl.stop_assembler = true;
   impl.assembler_thread.join();
+  if (impl.recorder_thread.joinable()) {
+    {
+      std::lock_guard lock(impl.record_mutex);
+      impl.stop_recorder = true;
+    }
+    impl.record_ready.notify_one();
+    impl.recorder_thread.join();  // after the queue is written out
+  }
+  impl.report.frame_sets_recorded = impl.sets_recorded;
+  impl.report.frame_sets_not_recorded = impl.sets_not_recorded;
   impl.started = false;
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     impl.reports[i].health = cameras_[i]->health();

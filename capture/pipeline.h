@@ -1,7 +1,8 @@
 // The live path of a capture PC, in one process: every camera's frames get their trigger index
 // and go over ZeroMQ to the frame-set assembler, whose sets the recorder appends to a take.
 //
-//   camera threads ──(wire format, ZeroMQ PUSH, never blocking)──► assembler thread ──► take
+//   camera threads ──(wire format, ZeroMQ PUSH, never blocking)──► assembler thread ──► recorder
+//                                                                          │        thread ──► take
 //                                                                          └──► health (PUB)
 //
 // Real-time work never waits: a camera thread that finds the socket full sheds the frame and
@@ -52,7 +53,8 @@ struct PipelineReport {
   std::vector<CameraReport> cameras;
   sync::AssemblerStats assembly;
   std::int64_t frame_sets_recorded = 0;
-  std::vector<double> assembly_latency_ms;  // per set: emission − reception of its last frame
+  std::int64_t frame_sets_not_recorded = 0;  // dropped: the disk did not keep up
+  std::vector<double> assembly_latency_ms;   // per set: emission − reception of its last frame
   std::string take_dir;
 };
 
@@ -77,6 +79,7 @@ class CapturePipeline {
   void CameraLoop(std::size_t index);
   void TriggerLoop();
   void AssemblerLoop();
+  void RecorderLoop();
   Status ReopenCamera(std::size_t index);
   // Whether camera `index`'s frame of `trigger` belongs to the take (not before its start).
   bool PassesStart(std::size_t index, std::int64_t trigger);

@@ -1,5 +1,7 @@
 #include "core/image.h"
 
+#include <algorithm>
+
 #include <array>
 #include <cstring>
 
@@ -129,13 +131,52 @@ Result<Image> Image::FromBytes(int width_px, int height_px, PixelFormat format,
   return image;
 }
 
+Result<Image> Image::Adopt(int width_px, int height_px, PixelFormat format,
+                           std::span<const std::uint8_t> pixels,
+                           std::shared_ptr<const void> keeper) {
+  if (width_px <= 0 || height_px <= 0) {
+    return InvalidArgument("image size must be positive, got " + std::to_string(width_px) + "x" +
+                           std::to_string(height_px));
+  }
+  const std::size_t expected =
+      static_cast<std::size_t>(width_px) * height_px * BytesPerPixel(format);
+  if (pixels.size() != expected || !keeper) {
+    return InvalidArgument("a " + std::to_string(width_px) + "x" + std::to_string(height_px) + " " +
+                           std::string(PixelFormatName(format)) + " image needs " +
+                           std::to_string(expected) + " bytes kept alive, got " +
+                           std::to_string(pixels.size()));
+  }
+  Image image;
+  image.width_px_ = width_px;
+  image.height_px_ = height_px;
+  image.format_ = format;
+  image.keeper_ = std::move(keeper);
+  image.adopted_ = pixels;
+  return image;
+}
+
+std::vector<std::uint8_t>& Image::Own() {
+  if (keeper_) {
+    data_.assign(adopted_.begin(), adopted_.end());
+    keeper_.reset();
+    adopted_ = {};
+  }
+  return data_;
+}
+
 cv::Mat Image::AsMat() {
   const int type = format_ == PixelFormat::kRGB8 ? CV_8UC3 : CV_8UC1;
-  return cv::Mat(height_px_, width_px_, type, data_.data(), stride_bytes());
+  return cv::Mat(height_px_, width_px_, type, data(), stride_bytes());
 }
 
 cv::Mat Image::AsMat() const {
-  return const_cast<Image*>(this)->AsMat();
+  const int type = format_ == PixelFormat::kRGB8 ? CV_8UC3 : CV_8UC1;
+  return cv::Mat(height_px_, width_px_, type, const_cast<std::uint8_t*>(data()), stride_bytes());
+}
+
+bool SamePixels(const Image& a, const Image& b) {
+  return a.width_px() == b.width_px() && a.height_px() == b.height_px() &&
+         a.format() == b.format() && std::ranges::equal(a.bytes(), b.bytes());
 }
 
 Result<Image> ToRgb8(const Image& image, bool edge_aware) {

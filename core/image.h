@@ -6,7 +6,9 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -46,6 +48,12 @@ class Image {
   // Takes ownership of `pixels`, which must hold exactly width × height × bytes per pixel bytes.
   static Result<Image> FromBytes(int width_px, int height_px, PixelFormat format,
                                  std::vector<std::uint8_t> pixels);
+  // Pixels that live elsewhere (a received ZeroMQ message), kept alive by `keeper`, without a
+  // copy. They are read-only: the first write access (data(), row(), AsMat()) copies them into
+  // the image's own buffer.
+  static Result<Image> Adopt(int width_px, int height_px, PixelFormat format,
+                             std::span<const std::uint8_t> pixels,
+                             std::shared_ptr<const void> keeper);
 
   int width_px() const { return width_px_; }
   int height_px() const { return height_px_; }
@@ -53,30 +61,40 @@ class Image {
   std::size_t stride_bytes() const {
     return static_cast<std::size_t>(width_px_) * BytesPerPixel(format_);
   }
-  std::size_t size_bytes() const { return data_.size(); }
-  bool empty() const { return data_.empty(); }
+  std::size_t size_bytes() const { return bytes().size(); }
+  bool empty() const { return size_bytes() == 0; }
 
-  std::uint8_t* data() { return data_.data(); }
-  const std::uint8_t* data() const { return data_.data(); }
-  const std::vector<std::uint8_t>& bytes() const { return data_; }
+  std::uint8_t* data() { return Own().data(); }
+  const std::uint8_t* data() const { return bytes().data(); }
+  std::span<const std::uint8_t> bytes() const {
+    return keeper_ ? adopted_ : std::span<const std::uint8_t>(data_);
+  }
   // Hands the pixel buffer over (for zero-copy sends); the image is left empty.
   std::vector<std::uint8_t> ReleaseBytes() && {
+    Own();
     width_px_ = height_px_ = 0;
     return std::move(data_);
   }
-  std::uint8_t* row(int y) { return data_.data() + y * stride_bytes(); }
-  const std::uint8_t* row(int y) const { return data_.data() + y * stride_bytes(); }
+  std::uint8_t* row(int y) { return data() + y * stride_bytes(); }
+  const std::uint8_t* row(int y) const { return data() + y * stride_bytes(); }
 
   // A cv::Mat header over this image's pixels (no copy): CV_8UC1, or CV_8UC3 in RGB order.
   cv::Mat AsMat();
   cv::Mat AsMat() const;  // shares the pixels; do not write through it
 
  private:
+  std::vector<std::uint8_t>& Own();  // adopted pixels become the image's own
+
   int width_px_ = 0;
   int height_px_ = 0;
   PixelFormat format_ = PixelFormat::kMono8;
   std::vector<std::uint8_t> data_;
+  std::shared_ptr<const void> keeper_;  // set while the pixels are adopted
+  std::span<const std::uint8_t> adopted_;
 };
+
+// Whether two images have the same size, format and pixels.
+bool SamePixels(const Image& a, const Image& b);
 
 // RGB8 from any format: Bayer mosaics are demosaiced by OpenCV (edge-aware when `edge_aware`),
 // Mono8 is replicated into three channels, RGB8 is copied.

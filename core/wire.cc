@@ -130,7 +130,8 @@ std::vector<std::uint8_t> EncodeFrameMetadata(const Frame& frame) {
 }
 
 EncodedMessage EncodeFrame(const Frame& frame) {
-  return {EncodeFrameMetadata(frame), frame.image.bytes()};
+  const auto pixels = frame.image.bytes();
+  return {EncodeFrameMetadata(frame), std::vector<std::uint8_t>(pixels.begin(), pixels.end())};
 }
 
 EncodedMessage EncodeJson(std::string_view subject, const nlohmann::json& object) {
@@ -152,6 +153,12 @@ Result<MessageType> PeekType(std::span<const std::uint8_t> metadata) {
 
 Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
                           std::span<const std::uint8_t> payload) {
+  return DecodeFrame(metadata, payload, nullptr);
+}
+
+Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
+                          std::span<const std::uint8_t> payload,
+                          std::shared_ptr<const void> payload_keeper) {
   ENSEMBLE_ASSIGN_OR_RETURN(const Header header, ParseHeader(metadata));
   if (header.type != MessageType::kFrame) {
     return InvalidArgument("expected a frame message, got message type " +
@@ -210,9 +217,16 @@ Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
                            " bytes, expected " + std::to_string(expected));
   }
   m.status = static_cast<FrameStatus>(status);
-  ENSEMBLE_ASSIGN_OR_RETURN(
-      frame.image, Image::FromBytes(static_cast<int>(width), static_cast<int>(height), pixel_format,
-                                    std::vector<std::uint8_t>(payload.begin(), payload.end())));
+  if (payload_keeper) {
+    ENSEMBLE_ASSIGN_OR_RETURN(
+        frame.image, Image::Adopt(static_cast<int>(width), static_cast<int>(height), pixel_format,
+                                  payload, std::move(payload_keeper)));
+  } else {
+    ENSEMBLE_ASSIGN_OR_RETURN(
+        frame.image,
+        Image::FromBytes(static_cast<int>(width), static_cast<int>(height), pixel_format,
+                         std::vector<std::uint8_t>(payload.begin(), payload.end())));
+  }
   return frame;
 }
 

@@ -20,6 +20,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -63,6 +64,11 @@ Result<MessageType> PeekType(std::span<const std::uint8_t> metadata);
 // A frame, with its pixels copied out of `payload`.
 Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
                           std::span<const std::uint8_t> payload);
+// A frame whose image adopts `payload` without a copy; `payload_keeper` keeps it alive (the
+// received message).
+Result<Frame> DecodeFrame(std::span<const std::uint8_t> metadata,
+                          std::span<const std::uint8_t> payload,
+                          std::shared_ptr<const void> payload_keeper);
 
 struct JsonMessage {
   std::string subject;

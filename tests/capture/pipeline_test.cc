@@ -94,15 +94,14 @@ TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
       const Frame recorded = take->Read(camera.id, FrameIndex(f)).value();
       if (source_index < 0) {
         for (int k = 0; k < 5 && source_index < 0; ++k) {
-          if (source_->Read(camera.id, FrameIndex(k)).value().image.bytes() ==
-              recorded.image.bytes())
+          if (SamePixels(source_->Read(camera.id, FrameIndex(k)).value().image, recorded.image))
             source_index = k;
         }
         ASSERT_GE(source_index, 0) << "recorded pixels are not what the camera sent";
       } else {
         source_index = (source_index + 1) % 5;
-        ASSERT_EQ(recorded.image.bytes(),
-                  source_->Read(camera.id, FrameIndex(source_index)).value().image.bytes())
+        ASSERT_TRUE(SamePixels(recorded.image,
+                               source_->Read(camera.id, FrameIndex(source_index)).value().image))
             << ToString(camera.id) << " frame " << f;
       }
       EXPECT_EQ(recorded.meta.trigger_index.value() -

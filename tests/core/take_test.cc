@@ -87,7 +87,7 @@ TEST_F(TakeTest, WritesAndReadsFramesBitExactlyAndCountsMissingOnes) {
   for (int i = 0; i < 5; ++i) {
     const Frame f = reader->Read(CameraId(4), FrameIndex(i)).value();
     const Frame expected = MakeFrame(CameraId(4), i);
-    EXPECT_EQ(f.image.bytes(), expected.image.bytes());
+    EXPECT_TRUE(SamePixels(f.image, expected.image));
     EXPECT_EQ(f.meta, expected.meta);
   }
   EXPECT_EQ(reader->Read(CameraId(5), FrameIndex(2)).status().code(), StatusCode::kNotFound);
@@ -122,8 +122,8 @@ TEST_F(TakeTest, RecoverKeepsEveryCompleteFrameOfATornTake) {
   EXPECT_TRUE(reader->manifest().recovered);
   EXPECT_EQ(reader->manifest().frame_count, 4);
   EXPECT_EQ(reader->manifest().Find(CameraId(5))->frames, 4);
-  EXPECT_EQ(reader->Read(CameraId(5), FrameIndex(3)).value().image.bytes(),
-            MakeFrame(CameraId(5), 3).image.bytes());
+  EXPECT_TRUE(SamePixels(reader->Read(CameraId(5), FrameIndex(3)).value().image,
+                         MakeFrame(CameraId(5), 3).image));
   EXPECT_EQ(VerifyTake(dir_).value().torn_bytes, 0);
 }
 

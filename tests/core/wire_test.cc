@@ -40,7 +40,7 @@ TEST(Wire, FrameRoundTripsBitExactly) {
     EXPECT_EQ(decoded->meta, frame.meta);
     EXPECT_EQ(decoded->image.format(), format);
     EXPECT_EQ(decoded->image.width_px(), 64);
-    EXPECT_EQ(decoded->image.bytes(), frame.image.bytes());
+    EXPECT_TRUE(SamePixels(decoded->image, frame.image));
   }
 }
 
@@ -149,7 +149,7 @@ TEST(Transport, FrameTravelsOverZeroMqInproc) {
       wire::DecodeFrame((*received)->metadata_bytes(), (*received)->payload_bytes());
   ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
   EXPECT_EQ(decoded->meta, frame.meta);
-  EXPECT_EQ(decoded->image.bytes(), frame.image.bytes());
+  EXPECT_TRUE(SamePixels(decoded->image, frame.image));
 
   // Nothing more: a timeout is an empty optional, not an error.
   const auto nothing = ReceiveMessage(pull, std::chrono::milliseconds(10));
@@ -178,7 +178,7 @@ TEST(Transport, TakingThePayloadOverSendsTheSameBytes) {
   pull.bind("inproc://wire-test-owned");
   push.connect("inproc://wire-test-owned");
   Frame frame = MakeFrame(64, 32, PixelFormat::kMono8, 9);
-  const std::vector<std::uint8_t> expected = frame.image.bytes();
+  const Image expected = frame.image;
   const std::vector<std::uint8_t> metadata = wire::EncodeFrameMetadata(frame);
   ASSERT_TRUE(SendMessage(push, metadata, std::move(frame.image).ReleaseBytes()).ok());
   EXPECT_TRUE(frame.image.empty());
@@ -187,7 +187,7 @@ TEST(Transport, TakingThePayloadOverSendsTheSameBytes) {
   const auto decoded =
       wire::DecodeFrame((*received)->metadata_bytes(), (*received)->payload_bytes());
   ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
-  EXPECT_EQ(decoded->image.bytes(), expected);
+  EXPECT_TRUE(SamePixels(decoded->image, expected));
 }
 
 }  // namespace

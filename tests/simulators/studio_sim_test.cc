@@ -76,7 +76,7 @@ TEST_F(SmallStudio, NoiseIsDeterministicAndOfTheConfiguredSize) {
   renderer.Render(0, {}, 7, PixelFormat::kBayerGR8, &a, nullptr);
   renderer.Render(0, {}, 7, PixelFormat::kBayerGR8, &b, nullptr);
   clean.Render(0, {}, 7, PixelFormat::kBayerGR8, &c, nullptr);
-  EXPECT_EQ(a.bytes(), b.bytes());
+  EXPECT_TRUE(SamePixels(a, b));
   double sum2 = 0;
   for (std::size_t i = 0; i < a.size_bytes(); ++i) sum2 += std::pow(a.data()[i] - c.data()[i], 2);
   const double sigma = std::sqrt(sum2 / a.size_bytes());
