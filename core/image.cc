@@ -109,20 +109,27 @@ Image::Image(int width_px, int height_px, PixelFormat format)
   data_.assign(static_cast<std::size_t>(width_px) * height_px * BytesPerPixel(format), 0);
 }
 
-Result<Image> Image::FromBytes(int width_px, int height_px, PixelFormat format,
-                               std::vector<std::uint8_t> pixels) {
+namespace {
+// Whether `bytes` is the size of a width × height image of `format`.
+Status CheckImageSize(int width_px, int height_px, PixelFormat format, std::size_t bytes) {
   if (width_px <= 0 || height_px <= 0) {
     return InvalidArgument("image size must be positive, got " + std::to_string(width_px) + "x" +
                            std::to_string(height_px));
   }
   const std::size_t expected =
       static_cast<std::size_t>(width_px) * height_px * BytesPerPixel(format);
-  if (pixels.size() != expected) {
+  if (bytes != expected) {
     return InvalidArgument("a " + std::to_string(width_px) + "x" + std::to_string(height_px) + " " +
                            std::string(PixelFormatName(format)) + " image needs " +
-                           std::to_string(expected) + " bytes, got " +
-                           std::to_string(pixels.size()));
+                           std::to_string(expected) + " bytes, got " + std::to_string(bytes));
   }
+  return Status::Ok();
+}
+}  // namespace
+
+Result<Image> Image::FromBytes(int width_px, int height_px, PixelFormat format,
+                               std::vector<std::uint8_t> pixels) {
+  ENSEMBLE_RETURN_IF_ERROR(CheckImageSize(width_px, height_px, format, pixels.size()));
   Image image;
   image.width_px_ = width_px;
   image.height_px_ = height_px;
@@ -134,18 +141,8 @@ Result<Image> Image::FromBytes(int width_px, int height_px, PixelFormat format,
 Result<Image> Image::Adopt(int width_px, int height_px, PixelFormat format,
                            std::span<const std::uint8_t> pixels,
                            std::shared_ptr<const void> keeper) {
-  if (width_px <= 0 || height_px <= 0) {
-    return InvalidArgument("image size must be positive, got " + std::to_string(width_px) + "x" +
-                           std::to_string(height_px));
-  }
-  const std::size_t expected =
-      static_cast<std::size_t>(width_px) * height_px * BytesPerPixel(format);
-  if (pixels.size() != expected || !keeper) {
-    return InvalidArgument("a " + std::to_string(width_px) + "x" + std::to_string(height_px) + " " +
-                           std::string(PixelFormatName(format)) + " image needs " +
-                           std::to_string(expected) + " bytes kept alive, got " +
-                           std::to_string(pixels.size()));
-  }
+  ENSEMBLE_RETURN_IF_ERROR(CheckImageSize(width_px, height_px, format, pixels.size()));
+  if (!keeper) return InvalidArgument("adopted pixels need a keeper that holds them alive");
   Image image;
   image.width_px_ = width_px;
   image.height_px_ = height_px;

@@ -89,6 +89,11 @@ class AravisStudio : public ::testing::Test {
     return pipeline.ok() ? std::move(*pipeline) : nullptr;
   }
 
+  // `count` BayerGR8 pattern fakes at 127.0.0.first.., free-running at 25 Hz for `seconds`,
+  // recorded and checked against what they sent.
+  void RunPatternStudioAndCheckIt(int first, int count, int width_px, int height_px,
+                                  double seconds);
+
   // What the take holds against what the fakes sent. Every recorded frame must be exactly what
   // its camera sent, recorded under the frame index of its own trigger (every frame's 40 ms slot
   // of the wall clock, filled in by the fake, minus its frame index is one constant), and
@@ -201,42 +206,31 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double s
   }
 }
 
-TEST_F(AravisStudio, SixteenCamerasVgaEverySetCompleteAndRecordedBitExactly) {
-  const double seconds = Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30);
-  StartPatternFakes(2, 16);  // 127.0.0.2..17
-  CameraSettings vga;
-  vga.width_px = 640;
-  vga.height_px = 480;
-  vga.pixel_format = PixelFormat::kBayerGR8;
-  OpenCameras(2, 16, vga);
+void AravisStudio::RunPatternStudioAndCheckIt(int first, int count, int width_px, int height_px,
+                                              double seconds) {
+  ASSERT_NO_FATAL_FAILURE(StartPatternFakes(first, count));
+  CameraSettings settings;
+  settings.width_px = width_px;
+  settings.height_px = height_px;
+  settings.pixel_format = PixelFormat::kBayerGR8;
+  ASSERT_NO_FATAL_FAILURE(OpenCameras(first, count, settings));
   auto pipeline = MakePipeline(TriggerMode::kFreeRun);
   ASSERT_TRUE(pipeline);
   ASSERT_TRUE(pipeline->Start().ok());
   std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
   auto report = pipeline->Stop();
   ASSERT_TRUE(report.ok()) << report.status().ToString();
-  const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(16);
+  const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(count);
   ExpectEverySetCompleteAndNothingLost(*report, seconds, skipped, late_frames_of_fakes_,
                                        frames_lost_);
 }
 
+TEST_F(AravisStudio, SixteenCamerasVgaEverySetCompleteAndRecordedBitExactly) {
+  RunPatternStudioAndCheckIt(2, 16, 640, 480, Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30));
+}
+
 TEST_F(AravisStudio, FourCamerasUxgaBayerEverySetCompleteAndRecordedBitExactly) {
-  const double seconds = Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30);
-  StartPatternFakes(20, 4);  // 127.0.0.20..23
-  CameraSettings uxga;
-  uxga.width_px = 1600;
-  uxga.height_px = 1200;
-  uxga.pixel_format = PixelFormat::kBayerGR8;
-  OpenCameras(20, 4, uxga);
-  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
-  ASSERT_TRUE(pipeline);
-  ASSERT_TRUE(pipeline->Start().ok());
-  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
-  auto report = pipeline->Stop();
-  ASSERT_TRUE(report.ok()) << report.status().ToString();
-  const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(4);
-  ExpectEverySetCompleteAndNothingLost(*report, seconds, skipped, late_frames_of_fakes_,
-                                       frames_lost_);
+  RunPatternStudioAndCheckIt(20, 4, 1600, 1200, Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30));
 }
 
 TEST_F(AravisStudio, LostPacketsMakeIncompleteSetsAndNeverEnterACompleteOne) {
