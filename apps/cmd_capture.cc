@@ -12,6 +12,7 @@
 #include "apps/commands.h"
 #include "capture/aravis_camera.h"
 #include "capture/pipeline.h"
+#include "capture/v4l2_camera.h"
 #include "core/studio_config.h"
 #include "simulators/sim_camera.h"
 #include "simulators/trigger_box_sim.h"
@@ -30,8 +31,8 @@ struct CaptureFlags {
   std::string sim_take;
 };
 
-// Aravis cameras by their address; simulated cameras play a rendered take: the camera's
-// address, or --sim-take.
+// Aravis cameras by their address, V4L2 cameras by their device path; simulated cameras play a
+// rendered take: the camera's address, or --sim-take.
 Result<std::unique_ptr<capture::Camera>> OpenCamera(
     const CameraConfig& c, const std::string& sim_take,
     std::map<std::string, std::shared_ptr<const TakeReader>>& takes) {
@@ -39,13 +40,14 @@ Result<std::unique_ptr<capture::Camera>> OpenCamera(
     capture::AravisOptions options;
     // Aravis' packet socket sees nothing sent over loopback (fake cameras).
     options.disable_packet_socket = c.address.rfind("127.", 0) == 0;
+    options.packet_size_bytes = c.packet_size_bytes;
+    options.packet_delay_ns = c.packet_delay_ns;
     ENSEMBLE_ASSIGN_OR_RETURN(auto camera, capture::AravisCamera::Open(c.id, c.address, options));
     return std::unique_ptr<capture::Camera>(std::move(camera));
   }
-  if (c.backend != CameraBackend::kSim) {
-    return Status(StatusCode::kUnimplemented,
-                  ToString(c.id) + ": the " + std::string(CameraBackendName(c.backend)) +
-                      " backend is not built yet; 'aravis' and 'sim' cameras can capture");
+  if (c.backend == CameraBackend::kV4l2) {
+    ENSEMBLE_ASSIGN_OR_RETURN(auto camera, capture::V4l2Camera::Open(c.id, c.address));
+    return std::unique_ptr<capture::Camera>(std::move(camera));
   }
   const std::string dir = std::filesystem::exists(c.address + "/take.json") ? c.address : sim_take;
   if (dir.empty()) {

@@ -96,6 +96,10 @@ CameraConfig ReadCamera(yaml::Document& doc, const YAML::Node& node, const std::
   ReadPixelFormat(reader, doc, &camera.pixel_format);
   reader.Optional("exposure_us", &camera.exposure_us, "an integer exposure in microseconds");
   reader.Optional("gain_db", &camera.gain_db, "a number (gain in dB)");
+  reader.Optional("packet_size", &camera.packet_size_bytes,
+                  "an integer GigE Vision packet size in bytes (0: negotiate)");
+  reader.Optional("packet_delay_ns", &camera.packet_delay_ns,
+                  "an integer inter-packet delay in nanoseconds");
   reader.Finish();
   return camera;
 }
@@ -173,6 +177,16 @@ std::vector<ConfigProblem> StudioConfig::Problems() const {
           "'" + path + ".exposure_us' is " + std::to_string(c.exposure_us) + "; expected 1.." +
               std::to_string(static_cast<int>(period_us)) + " us (at most one frame period at " +
               Number(studio.fps) + " Hz)");
+    }
+    if (c.packet_size_bytes != 0 && (c.packet_size_bytes < 576 || c.packet_size_bytes > 16384)) {
+      add(path + ".packet_size", "'" + path + ".packet_size' is " +
+                                     std::to_string(c.packet_size_bytes) +
+                                     "; expected 0 (negotiate) or 576..16384 bytes");
+    }
+    if (c.packet_delay_ns < 0 || c.packet_delay_ns > 10'000'000) {
+      add(path + ".packet_delay_ns", "'" + path + ".packet_delay_ns' is " +
+                                         std::to_string(c.packet_delay_ns) +
+                                         "; expected 0..10000000 ns");
     }
     if (!(std::isfinite(c.gain_db) && c.gain_db >= 0 && c.gain_db <= 48)) {
       add(path + ".gain_db",
@@ -306,6 +320,10 @@ std::string StudioConfigToYaml(const StudioConfig& config) {
         << std::string(PixelFormatName(c.pixel_format));
     out << YAML::Key << "exposure_us" << YAML::Value << c.exposure_us;
     out << YAML::Key << "gain_db" << YAML::Value << c.gain_db;
+    if (c.packet_size_bytes != 0)
+      out << YAML::Key << "packet_size" << YAML::Value << c.packet_size_bytes;
+    if (c.packet_delay_ns != 0)
+      out << YAML::Key << "packet_delay_ns" << YAML::Value << c.packet_delay_ns;
     out << YAML::EndMap;
   }
   out << YAML::EndSeq;

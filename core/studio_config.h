@@ -5,7 +5,7 @@
 //   studio:    {name, fps, trigger: software|free-run|hardware, trigger_box,
 //               assembly_deadline_ms}
 //   cameras:   [{id, backend: aravis|v4l2|sim, address, width, height, pixel_format,
-//                exposure_us, gain_db}]
+//                exposure_us, gain_db, packet_size, packet_delay_ns}]
 //   transport: {frames, health}          ZeroMQ endpoints (inproc://, ipc://, tcp://)
 //   recording: {dir}
 //
@@ -39,6 +39,10 @@ struct CameraConfig {
   PixelFormat pixel_format = PixelFormat::kBayerGR8;
   int exposure_us = 1000;
   double gain_db = 0.0;
+  // aravis, GigE Vision: packet size (0: the largest the link carries) and the delay between
+  // packets that spreads simultaneously triggered cameras' bursts over the frame period.
+  int packet_size_bytes = 0;
+  int packet_delay_ns = 0;
 };
 
 struct StudioOptions {

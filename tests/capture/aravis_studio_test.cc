@@ -182,7 +182,7 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double s
                                           const std::set<std::int64_t>& skipped,
                                           std::int64_t late_frames_of_fakes, std::int64_t lost) {
   EXPECT_EQ(report.assembly.incomplete_sets, static_cast<std::int64_t>(skipped.size()));
-  EXPECT_LE(skipped.size(), 2 * seconds) << "the fakes missed their frame clock too often";
+  EXPECT_LE(skipped.size(), seconds / 10) << "the fakes missed their frame clock too often";
   EXPECT_EQ(report.assembly.damaged_frames, 0);
   const std::int64_t dropped = report.assembly.foreign_frames + report.assembly.duplicate_frames;
   EXPECT_EQ(dropped, late_frames_of_fakes + lost) << "frames lost without being counted";

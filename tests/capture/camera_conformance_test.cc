@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <functional>
 
@@ -103,6 +104,38 @@ Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenV4l2Fake() {
   settings.height_px = 480;
   settings.pixel_format = PixelFormat::kMono8;
   return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), settings);
+}
+
+// Real hardware, where a studio machine has it: ENSEMBLE_TEST_ARAVIS="ADDRESS,WxH,FORMAT" or
+// ENSEMBLE_TEST_V4L2="/dev/videoN,WxH,FORMAT" (e.g. "10.0.0.21,1600x1200,BayerGR8").
+Result<std::pair<std::string, CameraSettings>> HardwareFromEnvironment(const char* variable) {
+  const char* value = std::getenv(variable);
+  if (value == nullptr)
+    return Unavailable(std::string("no hardware: set ") + variable +
+                       "=ADDRESS,WxH,FORMAT to test it");
+  const std::string spec = value;
+  const auto c1 = spec.find(','), x = spec.find('x', c1), c2 = spec.find(',', c1 + 1);
+  if (c1 == std::string::npos || x == std::string::npos || c2 == std::string::npos)
+    return InvalidArgument(std::string(variable) + " is not ADDRESS,WxH,FORMAT");
+  CameraSettings settings;
+  settings.width_px = std::atoi(spec.substr(c1 + 1, x - c1 - 1).c_str());
+  settings.height_px = std::atoi(spec.substr(x + 1, c2 - x - 1).c_str());
+  const auto format = PixelFormatFromName(spec.substr(c2 + 1));
+  if (!format) return InvalidArgument(std::string(variable) + ": unknown pixel format");
+  settings.pixel_format = *format;
+  return std::make_pair(spec.substr(0, c1), settings);
+}
+
+Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenAravisDevice() {
+  ENSEMBLE_ASSIGN_OR_RETURN(auto hardware, HardwareFromEnvironment("ENSEMBLE_TEST_ARAVIS"));
+  ENSEMBLE_ASSIGN_OR_RETURN(auto camera, AravisCamera::Open(CameraId(7), hardware.first));
+  return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), hardware.second);
+}
+
+Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenV4l2Device() {
+  ENSEMBLE_ASSIGN_OR_RETURN(auto hardware, HardwareFromEnvironment("ENSEMBLE_TEST_V4L2"));
+  ENSEMBLE_ASSIGN_OR_RETURN(auto camera, V4l2Camera::Open(CameraId(7), hardware.first));
+  return std::make_pair(std::unique_ptr<Camera>(std::move(camera)), hardware.second);
 }
 
 class Conformance : public ::testing::TestWithParam<Backend> {
@@ -231,7 +264,10 @@ TEST_P(Conformance, SettingsAreCheckedAndOnlyChangeWhileStopped) {
 INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
                          ::testing::Values(Backend{"sim", 40.0 * (1 + 30e-6), 0.01, OpenSim},
                                            Backend{"aravis_fake", 40.0, 19.0, OpenAravisFake},
-                                           Backend{"v4l2_fake", 40.0, 1.0, OpenV4l2Fake, false}),
+                                           Backend{"v4l2_fake", 40.0, 1.0, OpenV4l2Fake, false},
+                                           Backend{"aravis_device", 40.0, 1.0, OpenAravisDevice},
+                                           Backend{"v4l2_device", 40.0, 2.0, OpenV4l2Device,
+                                                   false}),
                          [](const auto& param_info) { return param_info.param.name; });
 
 TEST(SimCamera, RefusesWhatItCannotDo) {

@@ -3,7 +3,9 @@
 // cameras are hardware of their own: their frame clocks do not wait for the host under test. Their
 // pixels are the pattern of fake_gige.h (camera k has seed k + 1). Prints "ready" once every camera
 // listens, and runs until its standard input closes or it is killed.
+#include <glib.h>
 #include <sched.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -15,6 +17,20 @@
 #include <vector>
 
 #include "tests/capture/fake_gige.h"
+
+// Aravis 0.8.26's fake camera computes its poll timeout as an unsigned (next frame − now): when
+// the clock passes the frame's time between its loop check and that computation, the difference
+// wraps, is clamped to 100 ms, and the frame goes out 100 ms late, its slot lost. This process's
+// wall clock, as GLib (and so the fake) reads it, is whole milliseconds: frame times are too (the
+// fake's grid is its period), so the clock cannot pass one between the two reads unless the
+// thread stalls a full millisecond there. Frame timestamps are then whole milliseconds, well
+// within what numbering frames needs (half a period).
+extern "C" gint64 g_get_real_time(void) {
+  timespec now{};
+  clock_gettime(CLOCK_REALTIME, &now);
+  const gint64 us = gint64{now.tv_sec} * 1'000'000 + now.tv_nsec / 1000;
+  return us - us % 1000;
+}
 
 int main(int argc, char** argv) {
   std::vector<std::string> addresses;

@@ -126,6 +126,22 @@ TEST(StudioConfig, ValuesOutOfRangeAreLocated) {
               HasSubstr("uses backend 'aravis' and needs an 'address'"));
 }
 
+TEST(StudioConfig, GigEPacketSettings) {
+  const std::string yaml =
+      Replace(kGood, "exposure_us: 1000",
+              "exposure_us: 1000\n    packet_size: 8972\n    packet_delay_ns: 2500");
+  const auto config = ParseStudioConfig(yaml, "studio.yaml");
+  ASSERT_TRUE(config.ok()) << config.status().ToString();
+  EXPECT_EQ(config->cameras[0].packet_size_bytes, 8972);
+  EXPECT_EQ(config->cameras[0].packet_delay_ns, 2500);
+  const auto back = ParseStudioConfig(StudioConfigToYaml(*config), "roundtrip.yaml");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->cameras[0].packet_size_bytes, 8972);
+  EXPECT_THAT(
+      ErrorOf(Replace(kGood, "exposure_us: 1000", "exposure_us: 1000\n    packet_size: 100")),
+      HasSubstr("'cameras[0].packet_size' is 100; expected 0 (negotiate) or 576..16384"));
+}
+
 TEST(StudioConfig, ReportsEveryStructuralErrorAtOnce) {
   std::string yaml = Replace(kGood, "  fps: 25", "  fpz: 25");
   yaml = Replace(yaml, "    width: 640", "    widht: 640");

@@ -193,6 +193,33 @@ TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
   EXPECT_THAT(no_take.output, HasSubstr("--sim-take"));
 }
 
+TEST_F(Cli, CtrlCStopsACaptureCleanlyAndFinalizesTheTake) {
+  ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDERR_FILENO);
+    ::execl(ENSEMBLE_BIN, ENSEMBLE_BIN, "capture", "--config", Path("small.yaml").c_str(),
+            "--duration", "60", "--sim-take", Path("src").c_str(), "--record", Path("rec").c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  ASSERT_EQ(::kill(pid, SIGINT), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(Ensemble("take verify " + Path("rec")).exit_code, 0);
+  const CliRun info = Ensemble("take info --json " + Path("rec"));
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  const auto json = nlohmann::json::parse(info.output);
+  EXPECT_GE(json.at("frame_count").get<int>(), 25);
+  EXPECT_EQ(json.at("frame_sets").at("incomplete").get<int>(), 0);
+  EXPECT_TRUE(
+      nlohmann::json::parse(std::ifstream(Path("rec/take.json"))).at("finalized").get<bool>());
+}
+
 TEST_F(Cli, ARecorderKilledMidTakeLeavesEveryFullyWrittenFrameToRecover) {
   ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
   const pid_t pid = ::fork();
