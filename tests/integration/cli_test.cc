@@ -52,6 +52,7 @@ class Cli : public ::testing::Test {
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   void MakeSmallSimStudio();
+  pid_t SpawnSmallCapture();
   std::filesystem::path dir_;
 };
 
@@ -151,6 +152,19 @@ TEST_F(Cli, SimRenderWritesATakeThatTheTakeToolsRead) {
 namespace ensemble {
 namespace {
 
+// `ensemble capture` of the small studio for a minute into `rec`, as a child process.
+pid_t Cli::SpawnSmallCapture() {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDERR_FILENO);
+    ::execl(ENSEMBLE_BIN, ENSEMBLE_BIN, "capture", "--config", Path("small.yaml").c_str(),
+            "--duration", "60", "--sim-take", Path("src").c_str(), "--record", Path("rec").c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  return pid;
+}
+
 // A rendered take `src` of 3 small cameras and `small.yaml`, a default config for them.
 void Cli::MakeSmallSimStudio() {
   ASSERT_EQ(
@@ -195,14 +209,7 @@ TEST_F(Cli, CaptureRecordsSimulatedCamerasIntoACompleteTake) {
 
 TEST_F(Cli, CtrlCStopsACaptureCleanlyAndFinalizesTheTake) {
   ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDERR_FILENO);
-    ::execl(ENSEMBLE_BIN, ENSEMBLE_BIN, "capture", "--config", Path("small.yaml").c_str(),
-            "--duration", "60", "--sim-take", Path("src").c_str(), "--record", Path("rec").c_str(),
-            static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  const pid_t pid = SpawnSmallCapture();
   ASSERT_GT(pid, 0);
   std::this_thread::sleep_for(std::chrono::seconds(3));
   ASSERT_EQ(::kill(pid, SIGINT), 0);
@@ -222,14 +229,7 @@ TEST_F(Cli, CtrlCStopsACaptureCleanlyAndFinalizesTheTake) {
 
 TEST_F(Cli, ARecorderKilledMidTakeLeavesEveryFullyWrittenFrameToRecover) {
   ASSERT_NO_FATAL_FAILURE(MakeSmallSimStudio());
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    if (std::FILE* null = std::fopen("/dev/null", "w")) ::dup2(::fileno(null), STDERR_FILENO);
-    ::execl(ENSEMBLE_BIN, ENSEMBLE_BIN, "capture", "--config", Path("small.yaml").c_str(),
-            "--duration", "60", "--sim-take", Path("src").c_str(), "--record", Path("rec").c_str(),
-            static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  const pid_t pid = SpawnSmallCapture();
   ASSERT_GT(pid, 0);
   // Status from the running daemon, then the kill while frames are being written.
   const CliRun status = Ensemble("status --timeout 10 --endpoint ipc://" + Path("health.ipc"));
