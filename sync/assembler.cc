@@ -30,7 +30,11 @@ Status AssemblerOptions::Validate() const {
 FrameSetAssembler::FrameSetAssembler(AssemblerOptions options, EmitFn emit, TimeFn time_of)
     : options_(std::move(options)), emit_(std::move(emit)), time_of_(std::move(time_of)) {
   ENSEMBLE_CHECK(options_.Validate().ok(), options_.Validate().message());
-  if (!time_of_) time_of_ = [](const Frame& f) { return f.meta.host_ns.ns(); };
+  if (!time_of_) {
+    time_of_ = [](const Frame& f) {
+      return f.meta.exposure_host_ns.ns() != 0 ? f.meta.exposure_host_ns.ns() : f.meta.host_ns.ns();
+    };
+  }
   for (CameraId id : options_.cameras) stats_.missing_per_camera[id] = 0;
 }
 

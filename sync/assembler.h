@@ -54,7 +54,7 @@ struct AssemblerStats {
 class FrameSetAssembler {
  public:
   // `time_of(frame)`: the frame's time on one common clock (host ns), for the cross-check; by
-  // default its host arrival time. Give the clock models' device→host mapping where they exist.
+  // default its exposure_host_ns (the camera's clock model), else its host arrival time.
   using TimeFn = std::function<std::int64_t(const Frame&)>;
   using EmitFn = std::function<void(FrameSet&&)>;
 

@@ -60,7 +60,6 @@ class FakeGigECamera {
                  double gvsp_lost_ratio = 0.0);
   ~FakeGigECamera();
   bool running() const;
-  std::uint64_t frames_filled() const { return state_->counter.load(); }
 
   struct State {
     std::uint64_t seed = 0;
