@@ -9,6 +9,9 @@ configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/apps/version.h
 
 add_executable(ensemble
   main.cc
+  cmd_calib.cc
+  cmd_calib_io.cc
+  cmd_calib_color.cc
   cmd_cameras.cc
   cmd_capture.cc
   cmd_config.cc
@@ -19,4 +22,4 @@ add_executable(ensemble
 )
 ensemble_target_defaults(ensemble)
 target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(ensemble PRIVATE ensemble_core ensemble_capture ensemble_simulators CLI11::CLI11 opencv_imgcodecs)
+target_link_libraries(ensemble PRIVATE ensemble_core ensemble_calib ensemble_capture ensemble_simulators CLI11::CLI11 opencv_imgcodecs)

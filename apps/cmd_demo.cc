@@ -11,6 +11,9 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "calib/calibrate.h"
+#include "calib/observations.h"
+#include "calib/report.h"
 #include "capture/pipeline.h"
 #include "core/calibration_io.h"
 #include "core/studio_config.h"
@@ -52,6 +55,79 @@ Result<StudioConfig> StageConfig(const DemoOptions& options, const std::filesyst
   std::cout << "      " << reread.cameras.size() << " cameras, " << reread.studio.fps << " Hz, "
             << TriggerModeName(reread.studio.trigger) << " trigger -> " << path << "\n";
   return reread;
+}
+
+// Stage: the studio calibrated from a take of the ChArUco board moved through the volume and
+// laid on the floor, checked against the simulator's truth; the later stages use this calibration.
+Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioConfig& config,
+                                      const std::filesystem::path& out,
+                                      StudioCalibration* calibrated) {
+  sim::SimOptions sim;
+  sim.scenario = "charuco";
+  sim.frame_step = 3;  // a third of the board's path keeps the demo's take at 2.7 GB
+  sim.rig.camera_count = static_cast<int>(config.cameras.size());
+  sim.rig.width_px = config.cameras.front().width_px;
+  sim.rig.height_px = config.cameras.front().height_px;
+  sim.pixel_format = config.cameras.front().pixel_format;
+  sim.seed = options.seed;
+  sim.write_silhouettes = sim.write_occupancy = sim.write_meshes = false;
+  const std::string take = (out / "takes" / "charuco").string();
+  std::error_code ec;
+  std::filesystem::remove_all(take, ec);  // the demo's own output from an earlier run
+  auto last = std::chrono::steady_clock::now();
+  const auto rendered = sim::RenderTakes(sim, take, [&](std::int64_t done, std::int64_t total) {
+    if (std::chrono::steady_clock::now() - last > std::chrono::seconds(5) || done == total) {
+      last = std::chrono::steady_clock::now();
+      std::cout << "      rendered " << done << "/" << total << " board frame sets" << std::endl;
+    }
+  });
+  if (!rendered.ok()) return rendered.status();
+  calib::BoardSpec board;  // the sim's board: 7 x 5 squares of 10 cm, DICT_4X4_50
+  board.thickness_m = sim::kBoardThicknessM;
+  calib::ObservationOptions observe;
+  observe.board = board;
+  observe.cache_dir = take + "/results/calib-detections";
+  auto last_line = std::chrono::steady_clock::now();
+  observe.progress = [&](const std::string& line) {
+    if (std::chrono::steady_clock::now() - last_line > std::chrono::seconds(5)) {
+      last_line = std::chrono::steady_clock::now();
+      std::cout << "      " << line << std::endl;
+    }
+  };
+  calib::CalibrateOptions calibrate;
+  calibrate.board = board;
+  ENSEMBLE_ASSIGN_OR_RETURN(calibrate.floor_views, calib::TakeFloorViews(take));
+  ENSEMBLE_ASSIGN_OR_RETURN(const auto observations,
+                            calib::ObserveTake(take, observe, calibrate.floor_views));
+  ENSEMBLE_ASSIGN_OR_RETURN(const calib::CalibrationReport report,
+                            calib::Calibrate(observations, calibrate));
+  if (!report.unconnected_cameras.empty()) {
+    return FailedPrecondition("cameras left uncalibrated: " + report.warnings.front());
+  }
+  const std::string path = (out / "calibration.yaml").string();
+  ENSEMBLE_RETURN_IF_ERROR(WriteCalibration(report.calibration, path));
+  ENSEMBLE_RETURN_IF_ERROR(calib::WriteCalibrationReport(report, (out / "calib-report").string()));
+  // Against the truth, in the world frame the floor defined (no alignment).
+  ENSEMBLE_ASSIGN_OR_RETURN(const StudioCalibration truth,
+                            ReadCalibration(take + "/truth/calibration.yaml"));
+  double focal = 0, centre_m = 0;
+  for (const Camera& cam : report.calibration.cameras) {
+    const Camera& t = *truth.Find(cam.id);
+    focal = std::max(focal, std::abs(cam.intrinsics.fx / t.intrinsics.fx - 1));
+    centre_m = std::max(centre_m, (cam.CentreInWorld() - t.CentreInWorld()).norm());
+  }
+  std::cout << "      " << report.cameras.size() << " cameras from " << report.board_poses
+            << " board poses: RMS " << report.rms_px << " px, " << report.outliers.size()
+            << " outlier corners; against the truth: focal length <= " << 100 * focal
+            << " %, camera centres <= " << 1e3 * centre_m << " mm\n      " << path << ", report in "
+            << (out / "calib-report").string() << "/index.html\n";
+  if (report.rms_px > 0.5) return Internal("the calibration's reprojection RMS exceeds 0.5 px");
+  *calibrated = report.calibration;
+  return nlohmann::json{{"calibration", path},
+                        {"rms_px", report.rms_px},
+                        {"board_poses", report.board_poses},
+                        {"worst_focal_error", focal},
+                        {"worst_centre_error_m", centre_m}};
 }
 
 // Stage: the simulated studio performs the scenario twice, each actor alone, with its own
@@ -166,6 +242,7 @@ Result<nlohmann::json> StageTransport(const std::string& take) {
 // Stage: the live path. Simulated cameras play the first take at the studio rate through
 // trigger indexing, ZeroMQ, frame-set assembly and the recorder into a new take.
 Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::string& source,
+                                    const StudioCalibration& calibration,
                                     const std::filesystem::path& out) {
   ENSEMBLE_ASSIGN_OR_RETURN(auto reader, TakeReader::Open(source));
   std::shared_ptr<const TakeReader> take(std::move(reader));
@@ -185,7 +262,7 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
   options.record_dir = (out / "takes" / "captured").string();
   std::error_code ec;
   std::filesystem::remove_all(options.record_dir, ec);  // the demo's own output from an earlier run
-  ENSEMBLE_ASSIGN_OR_RETURN(options.calibration, take->ReadCalibration());
+  options.calibration = calibration;                    // recorded with the take
   ENSEMBLE_ASSIGN_OR_RETURN(
       auto pipeline, capture::CapturePipeline::Create(std::move(cameras), settings, options));
   ENSEMBLE_RETURN_IF_ERROR(pipeline->Start());
@@ -234,7 +311,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 5;
+  constexpr int kStages = 6;
   int stage = 0;
   nlohmann::json summary;
   // Runs one stage: its title, its result into the summary under `key`, or the failure.
@@ -255,7 +332,10 @@ int RunDemo(const DemoOptions& options) {
     return kExitUsage;
   }
   std::vector<std::string> takes;
+  StudioCalibration calibration;
   const bool passed =
+      run("studio calibration from a ChArUco board take", "calibration",
+          [&] { return StageCalibrate(options, *config, out, &calibration); }) &&
       run("simulated studio: '" + options.scenario + "', each actor captured separately", "takes",
           [&]() -> Result<std::vector<std::string>> {
             ENSEMBLE_ASSIGN_OR_RETURN(takes, StageSimulate(options, *config, out));
@@ -264,7 +344,7 @@ int RunDemo(const DemoOptions& options) {
       run("takes verified: checksums, calibration, camera model", "verify",
           [&] { return StageVerify(takes); }) &&
       run("live capture: simulated cameras -> trigger index -> ZeroMQ -> assembly -> recorder",
-          "capture", [&] { return StageCapture(*config, takes.front(), out); }) &&
+          "capture", [&] { return StageCapture(*config, takes.front(), calibration, out); }) &&
       run("frame transport (wire format over ZeroMQ)", "transport",
           [&] { return StageTransport(takes.front()); });
   if (!passed) return kExitFailure;

@@ -140,6 +140,11 @@ void RegisterSimCommand(CLI::App& app, RunFn* run) {
       ->capture_default_str();
   render->add_option("--frames", o.frames, "Frames per take (0: the whole scenario)")
       ->capture_default_str();
+  render
+      ->add_option("--frame-step", o.frame_step,
+                   "Board scenes: render every N-th frame of the board's path (a lighter take)")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
   render->add_option("--scene", flags->scene,
                      "A scene spec (YAML: rig, image, studio, lights, separate offsets; see "
                      "docs/examples/scene.yaml); flags given as well win");

@@ -15,6 +15,10 @@ constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;  // the work ran and failed (a check, a device, a file)
 constexpr int kExitUsage = 2;    // bad flags or a bad config: nothing was done
 
+void RegisterCalibCommand(CLI::App& app, RunFn* run);
+// Subcommands of `ensemble calib` (apps/cmd_calib_io.cc, apps/cmd_calib_color.cc).
+void RegisterCalibExportImportCommands(CLI::App& calib, RunFn* run);
+void RegisterCalibColorCommand(CLI::App& calib, RunFn* run);
 void RegisterCamerasCommand(CLI::App& app, RunFn* run);
 void RegisterCaptureCommand(CLI::App& app, RunFn* run);
 void RegisterConfigCommand(CLI::App& app, RunFn* run);

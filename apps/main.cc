@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   app.footer("Run `ensemble <command> --help` for the options of a command.");
 
   apps::RunFn run;
+  apps::RegisterCalibCommand(app, &run);
   apps::RegisterCamerasCommand(app, &run);
   apps::RegisterCaptureCommand(app, &run);
   apps::RegisterConfigCommand(app, &run);

@@ -9,3 +9,7 @@ target_link_libraries(render_bench PRIVATE ensemble_simulators benchmark::benchm
 add_executable(throughput_bench capture/throughput_bench.cc)
 ensemble_target_defaults(throughput_bench)
 target_link_libraries(throughput_bench PRIVATE ensemble_capture)
+
+add_executable(calib_bench calib/calib_bench.cc)
+ensemble_target_defaults(calib_bench)
+target_link_libraries(calib_bench PRIVATE ensemble_calib ensemble_simulators)

@@ -15,4 +15,4 @@ target_compile_definitions(ensemble_simulators PRIVATE ENSEMBLE_SOURCE_DIR="${EN
 # Realism checks of the simulator (OpenCV's detectors on rendered images), for tests and bench/.
 add_library(ensemble_sim_checks realism_checks.cc)
 ensemble_target_defaults(ensemble_sim_checks)
-target_link_libraries(ensemble_sim_checks PUBLIC ensemble_simulators opencv_objdetect opencv_aruco)
+target_link_libraries(ensemble_sim_checks PUBLIC ensemble_simulators ensemble_calib opencv_objdetect opencv_aruco)

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/objdetect.hpp>
 
+#include "calib/detection.h"
 #include "simulators/studio_sim.h"
 
 namespace ensemble::sim {
@@ -174,6 +175,12 @@ Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double m
                                                      static_cast<float>(spec.square_m),
                                                      static_cast<float>(spec.marker_m), dictionary);
   const std::vector<Eigen::Vector3d> corners_in_board = CharucoCornersInBoard(spec);
+  calib::BoardSpec board_spec;
+  board_spec.rows = spec.squares_y;
+  board_spec.cols = spec.squares_x;
+  board_spec.square_m = spec.square_m;
+  board_spec.marker_m = spec.marker_m;
+  board_spec.dictionary = "DICT_4X4_50";  // spec.dictionary
   auto params = cv::aruco::DetectorParameters::create();
   params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
   TakePlan plan;
@@ -208,38 +215,24 @@ Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double m
       const cv::Mat gray = GrayOfRegion(image, rect);
       ++result.views;
       result.corners_expected += static_cast<int>(truth.size());
-      std::vector<int> marker_ids;
-      std::vector<std::vector<cv::Point2f>> marker_corners;
-      cv::aruco::detectMarkers(gray, dictionary, marker_corners, marker_ids, params);
-      if (marker_ids.empty()) continue;
       std::vector<cv::Point2f> charuco_corners;
       std::vector<int> charuco_ids;
-      cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, board, charuco_corners,
-                                           charuco_ids);
-      if (charuco_corners.empty()) continue;
       if (refine) {
-        // OpenCV 4.6 returns ChArUco corners 0.5 px off (opencv/opencv#25539, fixed upstream in
-        // 2026) and misplaces some (opencv/opencv_contrib#3367); cornerSubPix, which is unbiased,
-        // refines them again from where OpenCV put them.
-        // The window spans a good part of a square but never reaches the next corner.
-        for (std::size_t k = 0; k < charuco_corners.size(); ++k) {
-          double nearest = 1e9;
-          for (std::size_t j = 0; j < charuco_corners.size(); ++j) {
-            if (j != k)
-              nearest = std::min(
-                  nearest, static_cast<double>(cv::norm(charuco_corners[j] - charuco_corners[k])));
-          }
-          // A wide window first (it reaches misplaced corners), then a narrow one (precision).
-          std::vector<cv::Point2f> one = {charuco_corners[k]};
-          for (double fraction : {0.35, 0.15}) {
-            const int half = std::clamp(static_cast<int>(fraction * nearest), 2, 10);
-            cv::cornerSubPix(
-                gray, one, cv::Size(half, half), cv::Size(-1, -1),
-                cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 1e-3));
-          }
-          charuco_corners[k] = one[0];
-        }
+        // The calibration's own detector: OpenCV's, with every corner re-refined.
+        ENSEMBLE_ASSIGN_OR_RETURN(const calib::BoardDetection d,
+                                  calib::DetectBoard(gray, board_spec));
+        charuco_ids = d.ids;
+        for (const auto& p : d.pixels)
+          charuco_corners.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
+      } else {
+        std::vector<int> marker_ids;
+        std::vector<std::vector<cv::Point2f>> marker_corners;
+        cv::aruco::detectMarkers(gray, dictionary, marker_corners, marker_ids, params);
+        if (marker_ids.empty()) continue;
+        cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, board,
+                                             charuco_corners, charuco_ids);
       }
+      if (charuco_corners.empty()) continue;
       for (std::size_t k = 0; k < charuco_ids.size(); ++k) {
         const int id = charuco_ids[k];
         if (id < 0 || id >= static_cast<int>(truth.size())) continue;

@@ -33,7 +33,8 @@ struct CharucoDetectionResult {
   double p90_error_px = 0;
   Eigen::Vector2d mean_offset_px = Eigen::Vector2d::Zero();  // detected − true, over found corners
 };
-// `refine`: re-refine OpenCV 4.6's ChArUco corners with cv::cornerSubPix (see the .cc).
+// `refine`: detect with the calibration's detector (calib/detection.h), which re-refines OpenCV
+// 4.6's ChArUco corners with cv::cornerSubPix; otherwise OpenCV's corners as they come.
 Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double max_angle_deg,
                                                         int camera_count, bool refine);
 

@@ -238,14 +238,41 @@ ActorPose KungFu(int actor, double t) {
   return pose;
 }
 
-BoardPose MovingBoard(double t, double height_m) {
+// The board lying on the floor (printed side up), slid about so that it comes near each camera.
+BoardPose FloorBoard(double t_on_floor) {
+  const CharucoSpec spec;
+  const double angle = 2 * kPi * t_on_floor / 0.6;  // once round the studio in 15 frames
+  const Vector3d centre(0.9 * std::cos(angle), 0.9 * std::sin(angle), 0.0);
+  // Board x along the direction of travel's normal, y down the sheet, z into the floor.
+  const Vector3d right(-std::sin(angle), std::cos(angle), 0);
+  const Vector3d z_into_board(0, 0, -1);
+  const Vector3d down = z_into_board.cross(right);
+  Eigen::Matrix3d r;
+  r << right, down, z_into_board;
+  // The printed face lies on top of the board's thickness (the box behind it).
+  const Vector3d origin = centre - right * (spec.width_m() / 2) - down * (spec.height_m() / 2) +
+                          Vector3d(0, 0, kBoardThicknessM);
+  return {Rigid3d(Eigen::Quaterniond(r), origin)};
+}
+
+// `wide`: the calibration board's path. The sheet's centre wanders over ±1.5 m of floor and
+// ±0.55 m of height (a Lissajous figure), so that it shows up near and far and in every part of
+// each camera's image, and its normal sweeps round once every 2.4 s. Otherwise (the
+// colour chart) it stays within 0.6 m of the middle and turns round once.
+BoardPose MovingBoard(double t, double height_m, bool wide, const Vector2d& sheet_m) {
   Vector3d centre(0.6 * std::sin(2 * kPi * t / 6.0), 0.6 * std::cos(2 * kPi * t / 8.0),
                   height_m + 0.35 * std::sin(2 * kPi * t / 5.0));
-  // The board's normal sweeps all the way round (every camera sees it face on at some time),
-  // tilting up and down and rolling a little.
-  const double yaw = 2 * kPi * t / 6.0;
-  const double tilt = 0.45 * std::sin(2 * kPi * t / 4.0);
-  const double roll = 0.3 * std::sin(2 * kPi * t / 7.0);
+  double yaw = 2 * kPi * t / 6.0;
+  double tilt = 0.45 * std::sin(2 * kPi * t / 4.0);
+  double roll = 0.3 * std::sin(2 * kPi * t / 7.0);
+  if (wide) {
+    centre = Vector3d(1.5 * std::sin(2 * kPi * t / 6.0), 1.5 * std::sin(2 * kPi * t / 4.3 + 0.5),
+                      height_m + 0.55 * std::sin(2 * kPi * t / 3.7));
+    yaw = 2 * kPi * t / 2.4;
+    tilt = 0.45 * std::sin(2 * kPi * t / 1.9);
+    roll = 0.3 * std::sin(2 * kPi * t / 2.9);
+  }
+  // The normal turns with the yaw, tilting up and down; the board rolls a little about it.
   const Vector3d normal(std::cos(yaw) * std::cos(tilt), std::sin(yaw) * std::cos(tilt),
                         std::sin(tilt));
   // Board frame (OpenCV's object frame): x to the viewer's right, y down the sheet, z into the
@@ -257,8 +284,7 @@ BoardPose MovingBoard(double t, double height_m) {
   Eigen::Matrix3d r;
   r << right, down, -normal;
   // `centre` is the sheet's centre; the frame's origin is its top-left corner.
-  const CharucoSpec spec;
-  centre -= right * (spec.width_m() / 2) + down * (spec.height_m() / 2);
+  centre -= right * (sheet_m.x() / 2) + down * (sheet_m.y() / 2);
   return {Rigid3d(Eigen::Quaterniond(r), centre)};
 }
 
@@ -299,19 +325,30 @@ std::vector<Scenario> MakeScenarios() {
       KungFu);
 
   auto board_scene = [&](std::string name, std::string description, SceneKind kind, int frames,
-                         double height) {
+                         int floor_frames, double height) {
     Scenario s;
     s.name = std::move(name);
     s.description = std::move(description);
     s.kind = kind;
-    s.frame_count = frames;
-    s.board = [height](double t) { return MovingBoard(t, height); };
+    s.frame_count = frames + floor_frames;
+    s.floor_first_frame = floor_frames > 0 ? frames : -1;
+    const double floor_from_s = frames / s.fps;
+    const bool wide = kind == SceneKind::kCharuco;
+    const Vector2d sheet_m =
+        wide ? Vector2d(CharucoSpec().width_m(), CharucoSpec().height_m())
+             : Vector2d(ColorChartSpec().width_m(), ColorChartSpec().height_m());
+    s.board = [height, floor_from_s, floor_frames, wide, sheet_m](double t) {
+      return floor_frames > 0 && t >= floor_from_s - 1e-9 ? FloorBoard(t - floor_from_s)
+                                                          : MovingBoard(t, height, wide, sheet_m);
+    };
     all.push_back(std::move(s));
   };
-  board_scene("charuco", "a 5x7 ChArUco board (10 cm squares) moved and turned through the volume",
-              SceneKind::kCharuco, 150, 1.1);
+  board_scene("charuco",
+              "a 9x11 ChArUco board (10 cm squares) moved and turned through the volume, then laid "
+              "on the floor (last 15 frames)",
+              SceneKind::kCharuco, 250, 15, 1.1);
   board_scene("colorchart", "a 24-patch colour chart moved and turned through the volume",
-              SceneKind::kColorChart, 100, 1.2);
+              SceneKind::kColorChart, 100, 0, 1.2);
   Scenario empty;
   empty.name = "empty";
   empty.description = "the empty studio, for background models";

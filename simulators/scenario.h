@@ -23,6 +23,9 @@ struct KeySegment {
   int contact_frame = -1;  // the frame of contact, for "at some moment" types
 };
 
+// Boards are printed on 6 mm card; the printed face is the board frame's z = 0 plane.
+inline constexpr double kBoardThicknessM = 0.006;
+
 // A board that moves through the volume (calibration scenes).
 struct BoardPose {
   // Board frame (OpenCV's object frame): origin at the printed sheet's top-left corner, x to the
@@ -44,6 +47,10 @@ struct Scenario {
   std::function<ActorPose(int actor, double t_s)> pose;
   // The board at time t (board scenes only).
   std::function<BoardPose(double t_s)> board;
+
+  // Board scenes: from this frame on the board lies flat on the floor, printed side up (it sets
+  // the world frame); -1 when it never does.
+  int floor_first_frame = -1;
 
   double duration_s() const { return frame_count / fps; }
 };

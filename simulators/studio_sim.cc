@@ -56,6 +56,11 @@ Status SimOptions::Validate() const {
                            "' has no actors; --actors applies to interactions");
   }
   if (frames < 0 || frames > 100000) return InvalidArgument("frames must be in 0..100000");
+  if (frame_step < 1 || frame_step > 1000) return InvalidArgument("frame_step must be in 1..1000");
+  if (frame_step > 1 && s->kind == SceneKind::kInteraction) {
+    return InvalidArgument(
+        "frame_step applies to board scenes; interactions play at the studio rate");
+  }
   if (!(voxel_m >= 0.002 && voxel_m <= 0.2))
     return InvalidArgument("voxel size must be in [0.002, 0.2] m");
   ENSEMBLE_RETURN_IF_ERROR(rig.Validate());
@@ -89,7 +94,8 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
       if (options.actors != ActorsMode::kB) plan.actors.push_back(0);
       if (options.actors != ActorsMode::kA) plan.actors.push_back(1);
     }
-    plan.frame_count = frames_for(plan.offsets[0]);
+    plan.frame_step = options.frame_step;
+    plan.frame_count = (frames_for(plan.offsets[0]) + plan.frame_step - 1) / plan.frame_step;
     plans.push_back(plan);
     return plans;
   }
@@ -135,11 +141,11 @@ Primitive BoardPrimitive(SceneKind kind, const BoardPose& pose) {
   if (kind == SceneKind::kCharuco) {
     const CharucoSpec spec;
     p.material.texture_id = 0;
-    p.size = Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0.003);
+    p.size = Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, kBoardThicknessM / 2);
   } else {
     const ColorChartSpec spec;
     p.material.texture_id = 1;
-    p.size = Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0.003);
+    p.size = Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, kBoardThicknessM / 2);
   }
   // The box's printed face is the board frame's z = 0 plane; its thickness lies behind (+z).
   p.world_from_local =
@@ -150,7 +156,7 @@ Primitive BoardPrimitive(SceneKind kind, const BoardPose& pose) {
 
 SceneFrame SampleScene(const Scenario& scenario, const TakePlan& plan, int frame) {
   SceneFrame scene;
-  const double take_time = frame / scenario.fps;
+  const double take_time = static_cast<double>(frame) * plan.frame_step / scenario.fps;
   if (scenario.board) {
     scene.board = scenario.board(take_time);
     scene.primitives.push_back(BoardPrimitive(scenario.kind, *scene.board));
@@ -193,12 +199,12 @@ std::vector<ColorResponse> DrawColorResponses(int camera_count, std::uint32_t se
   std::mt19937 rng(seed * 31u + 5u);
   std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
   for (ColorResponse& r : responses) {
-    r.gain = Eigen::Vector3f(1 + 0.25f * unit(rng), 1 + 0.15f * unit(rng), 1 + 0.25f * unit(rng));
-    r.gamma = 2.2f + 0.35f * unit(rng);
+    r.gain = Eigen::Vector3f(1 + 0.4f * unit(rng), 1 + 0.2f * unit(rng), 1 + 0.4f * unit(rng));
+    r.gamma = 2.2f + 0.5f * unit(rng);
     Eigen::Matrix3f crosstalk = Eigen::Matrix3f::Identity();
     for (int i = 0; i < 3; ++i) {
       for (int j = 0; j < 3; ++j) {
-        if (i != j) crosstalk(i, j) = 0.06f * (unit(rng) + 1.0f) / 2;
+        if (i != j) crosstalk(i, j) = 0.15f * (unit(rng) + 1.0f) / 2;  // sensors differ this much
       }
       crosstalk(i, i) = 1.0f - crosstalk.row(i).sum() + 1.0f;  // rows sum to one: grey stays grey
     }
@@ -309,7 +315,7 @@ Result<RenderSummary> RenderTakes(const SimOptions& options, const std::string& 
                                 : out_dir;
     TakeManifest manifest;
     manifest.studio_name = "sim-studio";
-    manifest.fps = scenario.fps;
+    manifest.fps = scenario.fps / plan.frame_step;
     manifest.frame_count = plan.frame_count;
     manifest.source = "sim";
     for (const Camera& cam : calibration.cameras) {
@@ -317,6 +323,12 @@ Result<RenderSummary> RenderTakes(const SimOptions& options, const std::string& 
           {cam.id, cam.intrinsics.width_px, cam.intrinsics.height_px, options.pixel_format, 0, {}});
     }
     manifest.extra = {{"scenario", scenario.name}, {"actors", plan.name}, {"seed", options.seed}};
+    const int floor_first =
+        (scenario.floor_first_frame + plan.frame_step - 1) / plan.frame_step;  // in take frames
+    if (scenario.floor_first_frame >= 0 && floor_first < plan.frame_count) {
+      // What an operator notes on set: the frames where the board lay on the floor.
+      manifest.extra["floor_frames"] = {floor_first, plan.frame_count - 1};
+    }
     ENSEMBLE_ASSIGN_OR_RETURN(auto writer, TakeWriter::Create(dir, manifest, &calibration));
     const fs::path truth = fs::path(dir) / "truth";
     std::error_code ec;
@@ -339,7 +351,8 @@ Result<RenderSummary> RenderTakes(const SimOptions& options, const std::string& 
     std::vector<Image> images(cameras);
     std::vector<std::vector<std::uint8_t>> labels(cameras);
     std::vector<Status> camera_status(cameras);
-    const std::int64_t period_ns = static_cast<std::int64_t>(std::llround(1e9 / scenario.fps));
+    const std::int64_t period_ns =
+        static_cast<std::int64_t>(std::llround(1e9 * plan.frame_step / scenario.fps));
     for (int f = 0; f < plan.frame_count; ++f) {
       const SceneFrame scene = SampleScene(scenario, plan, f);
       ParallelFor(cameras, options.threads, [&](int c) {
@@ -438,7 +451,7 @@ Result<RenderSummary> RenderTakes(const SimOptions& options, const std::string& 
     const nlohmann::json truth_json = {
         {"scenario", scenario.name},
         {"description", scenario.description},
-        {"fps", scenario.fps},
+        {"fps", scenario.fps / plan.frame_step},
         {"scenario_frames", scenario.frame_count},
         {"take", plan.name},
         {"frame_count", plan.frame_count},

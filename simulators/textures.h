@@ -42,13 +42,13 @@ struct FaceTextureLayout {
 
 // The ChArUco board of the calibration scenes (OpenCV 4.6 aruco: an odd number of rows).
 struct CharucoSpec {
-  int squares_x = 5;
-  int squares_y = 7;
+  int squares_x = 9;
+  int squares_y = 11;
   double square_m = 0.10;
   double marker_m = 0.075;
   int dictionary = 0;      // cv::aruco::DICT_4X4_50
   double margin_m = 0.02;  // white border around the squares
-  int px_per_m = 2000;
+  int px_per_m = 1000;
 
   double width_m() const { return squares_x * square_m + 2 * margin_m; }
   double height_m() const { return squares_y * square_m + 2 * margin_m; }

@@ -1,3 +1,4 @@
+add_subdirectory(calib)
 add_subdirectory(core)
 add_subdirectory(integration)
 add_subdirectory(simulators)
@@ -9,7 +10,7 @@ if(CLANG_FORMAT)
        ${ENSEMBLE_ROOT}/core/*.h ${ENSEMBLE_ROOT}/core/*.cc ${ENSEMBLE_ROOT}/apps/*.h
        ${ENSEMBLE_ROOT}/apps/*.cc ${ENSEMBLE_ROOT}/simulators/*.h ${ENSEMBLE_ROOT}/simulators/*.cc
        ${ENSEMBLE_ROOT}/sync/*.h ${ENSEMBLE_ROOT}/sync/*.cc ${ENSEMBLE_ROOT}/capture/*.h
-       ${ENSEMBLE_ROOT}/capture/*.cc
+       ${ENSEMBLE_ROOT}/capture/*.cc ${ENSEMBLE_ROOT}/calib/*.h ${ENSEMBLE_ROOT}/calib/*.cc
        ${ENSEMBLE_ROOT}/tests/*.h ${ENSEMBLE_ROOT}/tests/*.cc ${ENSEMBLE_ROOT}/bench/*.h
        ${ENSEMBLE_ROOT}/bench/*.cc)
   add_test(NAME clang_format COMMAND ${CLANG_FORMAT} --dry-run --Werror ${ENSEMBLE_SOURCES})

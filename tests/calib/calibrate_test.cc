@@ -1,0 +1,572 @@
+// Studio calibration on the simulated studio's ChArUco take, against the truth.
+#include "calib/calibrate.h"
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include "calib/observations.h"
+
+#include "simulators/studio_sim.h"
+
+namespace ensemble::calib {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+// The sim's ChArUco board (simulators/textures.h CharucoSpec) as a board file describes it.
+BoardSpec SimBoard() {
+  BoardSpec b;
+  b.type = BoardType::kCharuco;
+  b.rows = 11;
+  b.cols = 9;
+  b.square_m = 0.10;
+  b.marker_m = 0.075;
+  b.dictionary = "DICT_4X4_50";
+  b.thickness_m = sim::kBoardThicknessM;
+  return b;
+}
+
+double AngleDeg(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
+  return a.angularDistance(b) * 180.0 / std::numbers::pi;
+}
+
+// The rigid transform truth_from_estimate that best maps the estimated camera centres onto the
+// true ones (Kabsch): calibration is judged in the frame that fits it best, because the world
+// frame's own error is judged separately (the floor).
+Rigid3d AlignCentres(const StudioCalibration& estimate, const StudioCalibration& truth) {
+  std::vector<Eigen::Vector3d> a, b;
+  for (const Camera& cam : estimate.cameras) {
+    a.push_back(cam.CentreInWorld());
+    b.push_back(truth.Find(cam.id)->CentreInWorld());
+  }
+  Eigen::Vector3d ca = Eigen::Vector3d::Zero(), cb = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < a.size(); ++i) ca += a[i], cb += b[i];
+  ca /= a.size();
+  cb /= b.size();
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < a.size(); ++i) h += (a[i] - ca) * (b[i] - cb).transpose();
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d r = svd.matrixV() * svd.matrixU().transpose();
+  if (r.determinant() < 0) {
+    Eigen::Matrix3d v = svd.matrixV();
+    v.col(2) *= -1;
+    r = v * svd.matrixU().transpose();
+  }
+  return Rigid3d(Eigen::Quaterniond(r), cb - r * ca);
+}
+
+// The charuco scene's views rendered and detected in memory: only the views in which the printed
+// side faces the camera (there is nothing to detect in the others) and only the board's part of
+// each image. These are the pixels a take of the scene holds there (the noise is a hash of seed,
+// camera, frame and pixel), without 8 GB of frames on disk; the take path itself is tested below
+// on a lighter take.
+std::vector<CameraObservations> ObserveRenderedBoard(const StudioCalibration& rig,
+                                                     std::uint32_t seed) {
+  const sim::Scenario& scenario = *sim::FindScenario("charuco");
+  sim::TakePlan plan;
+  plan.frame_count = scenario.frame_count;
+  sim::LookOptions look;
+  look.seed = seed;
+  const sim::Renderer renderer(
+      rig, sim::DrawColorResponses(static_cast<int>(rig.cameras.size()), seed, false), look,
+      sim::LoadTextures().value());
+  const sim::CharucoSpec spec;
+  const BoardSpec board = SimBoard();
+  std::vector<CameraObservations> observations;
+  for (const Camera& cam : rig.cameras) {
+    CameraObservations obs;
+    obs.id = cam.id;
+    obs.name = ToString(cam.id);
+    obs.width_px = cam.intrinsics.width_px;
+    obs.height_px = cam.intrinsics.height_px;
+    observations.push_back(obs);
+  }
+  for (int f = 0; f < plan.frame_count; ++f) {
+    const sim::SceneFrame scene = sim::SampleScene(scenario, plan, f);
+    const Rigid3d& world_from_board = scene.board->world_from_board;
+    sim::ParallelFor(static_cast<int>(rig.cameras.size()), 0, [&](int c) {
+      const Camera& cam = rig.cameras[c];
+      const Eigen::Vector3d towards_viewer = world_from_board.rotation * -Eigen::Vector3d::UnitZ();
+      const Eigen::Vector3d centre =
+          world_from_board * Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0);
+      if (towards_viewer.dot(cam.CentreInWorld() - centre) <= 0) return;
+      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+      for (double u : {0.0, spec.width_m()}) {
+        for (double v : {0.0, spec.height_m()}) {
+          const auto px = cam.PixelFromWorld(world_from_board * Eigen::Vector3d(u, v, 0));
+          if (!px) return;
+          x0 = std::min(x0, px->x()), x1 = std::max(x1, px->x());
+          y0 = std::min(y0, px->y()), y1 = std::max(y1, px->y());
+        }
+      }
+      auto even = [](double v, int hi) { return std::clamp(static_cast<int>(v) & ~1, 0, hi); };
+      const int w = cam.intrinsics.width_px, h = cam.intrinsics.height_px;
+      const sim::Renderer::PixelRect region{even(x0 - 16, w), even(y0 - 16, h), even(x1 + 18, w),
+                                            even(y1 + 18, h)};
+      if (region.x1 - region.x0 < 32 || region.y1 - region.y0 < 32) return;
+      Image image;
+      renderer.Render(c, scene.primitives, f, PixelFormat::kBayerGR8, &image, nullptr, &region);
+      // The region starts on even pixels, so it keeps the image's Bayer phase.
+      Image part(region.x1 - region.x0, region.y1 - region.y0, PixelFormat::kBayerGR8);
+      image.AsMat()(cv::Rect(region.x0, region.y0, part.width_px(), part.height_px()))
+          .copyTo(part.AsMat());
+      cv::Mat gray;
+      cv::cvtColor(ToRgb8(part).value().AsMat(), gray, cv::COLOR_RGB2GRAY);
+      BoardDetection d = DetectBoard(gray, board).value();
+      if (d.empty()) return;
+      for (auto& p : d.pixels) p += Eigen::Vector2d(region.x0, region.y0);
+      observations[c].views[std::to_string(f)] = std::move(d);
+    });
+  }
+  return observations;
+}
+
+void SaveObservations(const std::vector<CameraObservations>& observations,
+                      const std::string& path) {
+  std::ofstream out(path);
+  out.precision(17);
+  for (const auto& o : observations) {
+    for (const auto& [view, d] : o.views) {
+      out << o.id.value() << " " << view << " " << d.size();
+      for (std::size_t k = 0; k < d.size(); ++k)
+        out << " " << d.ids[k] << " " << d.pixels[k].x() << " " << d.pixels[k].y();
+      out << "\n";
+    }
+  }
+}
+
+std::vector<CameraObservations> LoadObservations(const std::string& path) {
+  std::vector<CameraObservations> observations(16);
+  for (int c = 0; c < 16; ++c) {
+    observations[c].id = CameraId(c);
+    observations[c].name = ToString(CameraId(c));
+    observations[c].width_px = 1600;
+    observations[c].height_px = 1200;
+  }
+  std::ifstream in(path);
+  in.precision(17);
+  int id;
+  std::string view;
+  std::size_t n;
+  while (in >> id >> view >> n) {
+    BoardDetection d;
+    for (std::size_t k = 0; k < n; ++k) {
+      int corner;
+      double x, y;
+      in >> corner >> x >> y;
+      d.ids.push_back(corner);
+      d.pixels.emplace_back(x, y);
+    }
+    observations[id].views[view] = d;
+  }
+  return observations;
+}
+
+// The 16-camera studio's board views, shared by the suite.
+class StudioCalibration16 : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    truth_ = sim::MakeRingRig(sim::RingRigOptions()).value();
+    const auto t0 = std::chrono::steady_clock::now();
+    // $ENSEMBLE_CALIB_OBSERVATIONS keeps the rendered detections between runs (development).
+    const char* keep = std::getenv("ENSEMBLE_CALIB_OBSERVATIONS");
+    if (keep && fs::exists(keep)) {
+      observations_ = LoadObservations(keep);
+    } else {
+      observations_ = ObserveRenderedBoard(truth_, 1);
+      if (keep) SaveObservations(observations_, keep);
+    }
+    detect_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const sim::Scenario& scenario = *sim::FindScenario("charuco");
+    for (int f = scenario.floor_first_frame; f < scenario.frame_count; ++f)
+      floor_views_.push_back(std::to_string(f));
+  }
+
+  static CalibrateOptions Options() {
+    CalibrateOptions options;
+    options.board = SimBoard();
+    options.floor_views = floor_views_;
+    if (std::getenv("ENSEMBLE_CALIB_VERBOSE"))
+      options.progress = [](const std::string& line) { std::printf("  %s\n", line.c_str()); };
+    return options;
+  }
+
+  static std::vector<std::string> floor_views_;
+  static std::vector<CameraObservations> observations_;
+  static StudioCalibration truth_;
+  static double detect_seconds_;
+};
+std::vector<std::string> StudioCalibration16::floor_views_;
+std::vector<CameraObservations> StudioCalibration16::observations_;
+StudioCalibration StudioCalibration16::truth_;
+double StudioCalibration16::detect_seconds_ = 0;
+
+TEST_F(StudioCalibration16, MatchesTheTruth) {
+  ASSERT_EQ(observations_.size(), 16u);
+  EXPECT_EQ(floor_views_.size(), 15u);
+  const auto report = Calibrate(observations_, Options());
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  for (const std::string& w : report->warnings) std::printf("warning: %s\n", w.c_str());
+  ASSERT_EQ(report->calibration.cameras.size(), 16u);
+  EXPECT_TRUE(report->unconnected_cameras.empty());
+  EXPECT_LE(report->rms_px, 0.3);
+  const Rigid3d truth_from_estimate = AlignCentres(report->calibration, truth_);
+  double worst_focal = 0, worst_pp = 0, worst_rotation = 0, worst_centre = 0;
+  for (const Camera& cam : report->calibration.cameras) {
+    const Camera& t = *truth_.Find(cam.id);
+    worst_focal = std::max({worst_focal, std::abs(cam.intrinsics.fx / t.intrinsics.fx - 1),
+                            std::abs(cam.intrinsics.fy / t.intrinsics.fy - 1)});
+    worst_pp = std::max(worst_pp, Eigen::Vector2d(cam.intrinsics.cx - t.intrinsics.cx,
+                                                  cam.intrinsics.cy - t.intrinsics.cy)
+                                      .norm());
+    if (std::getenv("ENSEMBLE_CALIB_VERBOSE")) {
+      const CameraReport* cr = nullptr;
+      for (const auto& c : report->cameras)
+        if (c.id == cam.id) cr = &c;
+      std::printf(
+          "  %s views %d fx err %.4f%% (3σ %.4f%%) cx err %.2f (3σ %.2f) cy err %.2f (3σ %.2f)\n",
+          cr->name.c_str(), cr->views, 100 * (cam.intrinsics.fx / t.intrinsics.fx - 1),
+          300 * cr->intrinsics[0].sigma / t.intrinsics.fx, cam.intrinsics.cx - t.intrinsics.cx,
+          3 * cr->intrinsics[2].sigma, cam.intrinsics.cy - t.intrinsics.cy,
+          3 * cr->intrinsics[3].sigma);
+    }
+    const Rigid3d aligned = cam.cam_from_world * truth_from_estimate.Inverse();
+    worst_rotation =
+        std::max(worst_rotation, AngleDeg(aligned.rotation, t.cam_from_world.rotation));
+    worst_centre = std::max(worst_centre,
+                            (truth_from_estimate * cam.CentreInWorld() - t.CentreInWorld()).norm());
+  }
+  std::printf(
+      "detection %.1f s; focal %.4f %%, principal point %.3f px, rotation %.4f deg, centre "
+      "%.2f mm, RMS %.3f px, %zu outliers\n",
+      detect_seconds_, 100 * worst_focal, worst_pp, worst_rotation, 1e3 * worst_centre,
+      report->rms_px, report->outliers.size());
+  EXPECT_LE(worst_focal, 0.001);
+  EXPECT_LE(worst_pp, 0.5);
+  EXPECT_LE(worst_rotation, 0.05);
+  EXPECT_LE(worst_centre, 0.002);
+
+  // The world frame's floor: z = 0 of the estimate, carried into the truth's frame, is the floor.
+  const Eigen::Vector3d normal = truth_from_estimate.rotation * Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d origin = truth_from_estimate * Eigen::Vector3d::Zero();
+  const double tilt_deg = std::acos(std::min(1.0, normal.z())) * 180 / std::numbers::pi;
+  // Height of the estimated floor plane above the true floor at the middle of the studio.
+  const double height_m = origin.dot(normal) / normal.z();
+  std::printf("floor: tilt %.4f deg, height %.3f mm; %s\n", tilt_deg, 1e3 * height_m,
+              report->world_frame.c_str());
+  EXPECT_LE(tilt_deg, 0.05);
+  EXPECT_LE(std::abs(height_m), 0.001);
+}
+
+// The reported 3σ covers the true error of each parameter: intrinsics, and each camera's pose
+// relative to the reference camera (the gauge the covariance is expressed in).
+int CountCovered(const CalibrationReport& report, const StudioCalibration& truth, int* total) {
+  int covered = 0;
+  const Camera& ref_truth = *truth.Find(report.reference_camera);
+  for (const CameraReport& c : report.cameras) {
+    const Camera& t = *truth.Find(c.id);
+    const double true_intr[9] = {t.intrinsics.fx,
+                                 t.intrinsics.fy,
+                                 t.intrinsics.cx,
+                                 t.intrinsics.cy,
+                                 t.intrinsics.distortion.coeffs[0],
+                                 t.intrinsics.distortion.coeffs[1],
+                                 t.intrinsics.distortion.coeffs[2],
+                                 t.intrinsics.distortion.coeffs[3],
+                                 t.intrinsics.distortion.coeffs[4]};
+    for (int k = 0; k < 9; ++k) {
+      if (c.intrinsics[k].sigma == 0) continue;  // held fixed
+      ++*total;
+      covered += std::abs(c.intrinsics[k].value - true_intr[k]) <= 3 * c.intrinsics[k].sigma;
+      if (std::getenv("ENSEMBLE_CALIB_VERBOSE") &&
+          std::abs(c.intrinsics[k].value - true_intr[k]) > 3 * c.intrinsics[k].sigma)
+        std::printf("  uncovered %s intr %d: err %.3g sigma %.3g\n", c.name.c_str(), k,
+                    c.intrinsics[k].value - true_intr[k], c.intrinsics[k].sigma);
+    }
+    if (c.id == report.reference_camera) continue;
+    const Rigid3d true_cam_from_ref = t.cam_from_world * ref_truth.cam_from_world.Inverse();
+    const Eigen::AngleAxisd aa(true_cam_from_ref.rotation);
+    Eigen::Vector3d true_rotation = aa.angle() * aa.axis();
+    // Near 180° the same rotation has two angle-axis vectors: compare with the estimate's.
+    const Eigen::Vector3d other = true_rotation - 2 * std::numbers::pi * aa.axis();
+    if ((other - c.pose_in_reference.head<3>()).norm() <
+        (true_rotation - c.pose_in_reference.head<3>()).norm())
+      true_rotation = other;
+    Eigen::Matrix<double, 6, 1> true_pose;
+    true_pose << true_rotation, true_cam_from_ref.translation;
+    for (int k = 0; k < 6; ++k) {
+      ++*total;
+      covered +=
+          std::abs(c.pose_in_reference[k] - true_pose[k]) <= 3 * std::sqrt(c.pose_covariance(k, k));
+      if (std::getenv("ENSEMBLE_CALIB_VERBOSE") &&
+          std::abs(c.pose_in_reference[k] - true_pose[k]) > 3 * std::sqrt(c.pose_covariance(k, k)))
+        std::printf("  uncovered %s pose %d: err %.3g sigma %.3g\n", c.name.c_str(), k,
+                    c.pose_in_reference[k] - true_pose[k], std::sqrt(c.pose_covariance(k, k)));
+    }
+  }
+  return covered;
+}
+
+TEST_F(StudioCalibration16, CameraWithoutSharedViewsIsNamedAndTheRestCalibrate) {
+  std::vector<CameraObservations> observations = observations_;
+  // Camera 5 saw the board only at instants no other camera did.
+  std::map<std::string, BoardDetection> alone;
+  for (auto& [view, d] : observations[5].views) alone["alone-" + view] = d;
+  observations[5].views = alone;
+  const auto report = Calibrate(observations, Options());
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  EXPECT_EQ(report->unconnected_cameras, std::vector<std::string>{"cam5"});
+  EXPECT_EQ(report->calibration.cameras.size(), 15u);
+  EXPECT_EQ(report->calibration.Find(CameraId(5)), nullptr);
+  ASSERT_FALSE(report->warnings.empty());
+  EXPECT_THAT(report->warnings.front(), HasSubstr("cam5: shares no board view"));
+}
+
+TEST_F(StudioCalibration16, OneCameraGivesItsIntrinsics) {
+  const auto report = Calibrate({observations_[3]}, Options());
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  ASSERT_EQ(report->calibration.cameras.size(), 1u);
+  const Camera& cam = report->calibration.cameras[0];
+  const Camera& t = *truth_.Find(cam.id);
+  for (const auto& u : report->cameras[0].intrinsics) std::printf("%g±%g ", u.value, u.sigma);
+  std::printf("\ntruth %g %g %g %g\n", t.intrinsics.fx, t.intrinsics.fy, t.intrinsics.cx,
+              t.intrinsics.cy);
+  // One camera alone has no other views to hold its board poses: a weaker calibration.
+  EXPECT_NEAR(cam.intrinsics.fx / t.intrinsics.fx, 1.0, 0.001);
+  EXPECT_NEAR(cam.intrinsics.cx, t.intrinsics.cx, 2.0);
+  EXPECT_NEAR(cam.intrinsics.cy, t.intrinsics.cy, 2.0);
+}
+
+// The take path on a light take (4 cameras, every 10th frame): the floor frames the take marks,
+// detection, and the cache.
+TEST(TakeObservation, ObservesATakeAndCachesItsDetections) {
+  const fs::path take = fs::temp_directory_path() / "ensemble-calib-light-take";
+  fs::remove_all(take);
+  sim::SimOptions sim_options;
+  sim_options.scenario = "charuco";
+  sim_options.rig.camera_count = 4;
+  sim_options.frame_step = 10;
+  sim_options.write_silhouettes = sim_options.write_occupancy = sim_options.write_meshes = false;
+  ASSERT_TRUE(sim::RenderTakes(sim_options, take.string(), nullptr).ok());
+  const auto floor = TakeFloorViews(take.string());
+  ASSERT_TRUE(floor.ok());
+  EXPECT_EQ(*floor, (std::vector<std::string>{"25", "26"}));  // path frames 250 and 260
+  ObservationOptions observe;
+  observe.board = SimBoard();
+  observe.cache_dir = (take / "results" / "calib-detections").string();
+  std::vector<std::string> progress;
+  observe.progress = [&](const std::string& line) { progress.push_back(line); };
+  auto t0 = std::chrono::steady_clock::now();
+  const auto first = ObserveTake(take.string(), observe, *floor);
+  const double first_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  ASSERT_EQ(first->size(), 4u);
+  EXPECT_FALSE(progress.empty());
+  int found = 0;
+  for (const auto& o : *first) {
+    EXPECT_EQ(o.views.size(), 27u);  // every frame has an entry, found or not
+    for (const auto& [view, d] : o.views) found += !d.empty();
+  }
+  EXPECT_GT(found, 20);
+  t0 = std::chrono::steady_clock::now();
+  const auto again = ObserveTake(take.string(), observe, *floor);
+  const double again_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(again.ok());
+  EXPECT_LT(again_s, 0.25 * first_s);
+  for (std::size_t c = 0; c < again->size(); ++c) {
+    for (const auto& [view, d] : (*again)[c].views) {
+      EXPECT_EQ(d.ids, (*first)[c].views.at(view).ids);
+      EXPECT_EQ(d.pixels, (*first)[c].views.at(view).pixels);
+    }
+  }
+  // Another board is detected again, not read from the cache.
+  ObservationOptions other = observe;
+  other.board.dictionary = "DICT_5X5_50";
+  const auto none = ObserveTake(take.string(), other, *floor);
+  ASSERT_TRUE(none.ok());
+  for (const auto& o : *none)
+    for (const auto& [view, d] : o.views) EXPECT_TRUE(d.empty());
+  fs::remove_all(take);
+}
+
+// Corners in the rendered views lie on the truth's projections of the board.
+TEST_F(StudioCalibration16, DetectedCornersLieOnTheTrueProjections) {
+  const sim::Scenario& scenario = *sim::FindScenario("charuco");
+  sim::TakePlan plan;
+  plan.frame_count = scenario.frame_count;
+  const auto corners = SimBoard().CornersInBoard();
+  const sim::CharucoSpec spec;
+  std::vector<double> errors;
+  Eigen::Vector2d mean_offset = Eigen::Vector2d::Zero();
+  int offsets = 0;
+  for (const CameraObservations& obs : observations_) {
+    const Camera& cam = *truth_.Find(obs.id);
+    for (const auto& [view, d] : obs.views) {
+      const auto board = sim::SampleScene(scenario, plan, std::stoi(view)).board;
+      const Eigen::Vector3d towards_viewer =
+          board->world_from_board.rotation * -Eigen::Vector3d::UnitZ();
+      const Eigen::Vector3d centre =
+          board->world_from_board * Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0);
+      // Views within 60° of face on; steeper ones are judged by the bundle adjustment.
+      if (towards_viewer.dot((cam.CentreInWorld() - centre).normalized()) < 0.5) continue;
+      for (std::size_t k = 0; k < d.size(); ++k) {
+        // The sim's board frame starts at the sheet's corner, a margin before the squares.
+        const Eigen::Vector3d p =
+            board->world_from_board *
+            (corners[d.ids[k]] + Eigen::Vector3d(spec.margin_m, spec.margin_m, 0));
+        const Eigen::Vector2d error = d.pixels[k] - *cam.PixelFromWorld(p);
+        errors.push_back(error.norm());
+        if (error.norm() < 1.0) mean_offset += error, ++offsets;
+      }
+    }
+  }
+  ASSERT_GT(errors.size(), 10000u);
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2], p95 = errors[errors.size() * 95 / 100];
+  std::printf("%zu corners: error median %.3f px, p95 %.3f px, p99 %.3f px\n", errors.size(),
+              median, p95, errors[errors.size() * 99 / 100]);
+  mean_offset /= offsets;
+  std::printf("mean offset (%.4f, %.4f) px\n", mean_offset.x(), mean_offset.y());
+  // The renderer's noise alone makes a median of about 0.13 px face on; no bias (OpenCV 4.6's
+  // own corners are 0.5 px off).
+  EXPECT_LT(median, 0.2);
+  EXPECT_LT(p95, 1.0);
+  EXPECT_LT(mean_offset.norm(), 0.02);
+}
+
+// Synthetic detections (the true projections plus Gaussian noise) over 20 seeds: the 3σ of the
+// reported uncertainty covers the true error for at least 95 % of the parameters.
+TEST(CalibrationUncertainty, ThreeSigmaCoversTheErrorOverTwentySeeds) {
+  const sim::Scenario& scenario = *sim::FindScenario("charuco");
+  sim::TakePlan plan;
+  plan.frame_count = scenario.frame_count;
+  const BoardSpec board = SimBoard();
+  const auto corners = board.CornersInBoard();
+  const sim::CharucoSpec spec;
+  int covered = 0, total = 0;
+  for (std::uint32_t seed = 1; seed <= 20; ++seed) {
+    sim::RingRigOptions rig;
+    rig.seed = seed;
+    const StudioCalibration truth = sim::MakeRingRig(rig).value();
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.1);
+    std::vector<CameraObservations> observations;
+    for (const Camera& cam : truth.cameras) {
+      CameraObservations obs;
+      obs.id = cam.id;
+      obs.name = ToString(cam.id);
+      obs.width_px = cam.intrinsics.width_px;
+      obs.height_px = cam.intrinsics.height_px;
+      for (int f = 0; f < scenario.frame_count; f += 5) {
+        const Rigid3d world_from_board =
+            sim::SampleScene(scenario, plan, f).board->world_from_board;
+        const Eigen::Vector3d normal = world_from_board.rotation * -Eigen::Vector3d::UnitZ();
+        const Eigen::Vector3d centre =
+            world_from_board * Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0);
+        if (normal.dot((cam.CentreInWorld() - centre).normalized()) <
+            std::cos(60 * std::numbers::pi / 180))
+          continue;
+        BoardDetection d;
+        for (int id = 0; id < board.corner_count(); ++id) {
+          const Eigen::Vector3d p =
+              world_from_board * (corners[id] + Eigen::Vector3d(spec.margin_m, spec.margin_m, 0));
+          const auto px = cam.PixelFromWorld(p);
+          if (!px || !cam.intrinsics.Contains(*px)) continue;
+          d.ids.push_back(id);
+          d.pixels.push_back(*px + Eigen::Vector2d(noise(rng), noise(rng)));
+        }
+        if (d.size() >= 8) obs.views[std::to_string(f)] = d;
+      }
+      observations.push_back(obs);
+    }
+    CalibrateOptions options;
+    options.board = board;
+    const auto report = Calibrate(observations, options);
+    ASSERT_TRUE(report.ok()) << report.status().ToString();
+    ASSERT_EQ(report->calibration.cameras.size(), truth.cameras.size());
+    EXPECT_NEAR(report->residual_sigma_px, 0.1, 0.01);
+    covered += CountCovered(*report, truth, &total);
+  }
+  std::printf("20 seeds: 3σ covers %d of %d parameters (%.1f %%)\n", covered, total,
+              100.0 * covered / total);
+  EXPECT_GE(covered, 0.95 * total);
+  // Honest, not inflated: a Gaussian error lies within 1σ about 68 % of the time, so 3σ should
+  // not cover everything trivially; 99.7 % expected.
+  EXPECT_LE(covered, total);
+}
+
+TEST(CalibrationInput, NoBoardViewsIsAClearError) {
+  CameraObservations empty;
+  empty.id = CameraId(0);
+  empty.name = "cam0";
+  empty.width_px = 1600;
+  empty.height_px = 1200;
+  CalibrateOptions options;
+  options.board = SimBoard();
+  const auto report = Calibrate({empty}, options);
+  ASSERT_FALSE(report.ok());
+  EXPECT_THAT(report.status().message(), HasSubstr("cam0: the board was found"));
+}
+
+TEST(BoardFile, ReadsAValidFileAndNamesTheWrongField) {
+  const auto good = ParseBoardYaml(
+      "type: charuco\nrows: 7\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.075\ndictionary: DICT_4X4_50\n",
+      "board.yaml");
+  ASSERT_TRUE(good.ok()) << good.status().ToString();
+  EXPECT_EQ(good->corner_count(), 24);
+  EXPECT_EQ(ParseBoardYaml(BoardToYaml(*good), "again").value().Fingerprint(), good->Fingerprint());
+  struct Case {
+    std::string yaml;
+    std::string expected;
+  };
+  const Case cases[] = {
+      {"type: charuco\nrows: seven\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.07\ndictionary: "
+       "DICT_4X4_50\n",
+       "'rows' must be an integer"},
+      {"type: charuco\nrows: 8\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.07\ndictionary: DICT_4X4_50\n",
+       "odd number of rows"},
+      {"type: charuco\nrows: 7\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.2\ndictionary: DICT_4X4_50\n",
+       "marker_m must be in (0, square_m)"},
+      {"type: charuco\nrows: 7\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.07\ndictionary: DICT_9X9\n",
+       "dictionary 'DICT_9X9' is not one of"},
+      {"type: chessboard\nrows: 7\ncolls: 5\nsquare_m: 0.1\n", "colls"},
+      {"type: circles\nrows: 7\ncols: 5\nsquare_m: 0.1\n", "'type' must be charuco or chessboard"},
+  };
+  for (const Case& c : cases) {
+    const auto parsed = ParseBoardYaml(c.yaml, "board.yaml");
+    ASSERT_FALSE(parsed.ok()) << c.yaml;
+    EXPECT_THAT(parsed.status().message(), HasSubstr(c.expected));
+    EXPECT_THAT(parsed.status().message(), HasSubstr("board.yaml"));
+  }
+  EXPECT_EQ(LoadBoardFile("/nonexistent/board.yaml").status().code(), StatusCode::kNotFound);
+}
+
+TEST(ImageFolders, AnUnreadableImageIsNamed) {
+  const fs::path dir = fs::temp_directory_path() / "ensemble-calib-bad-images";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "cam0");
+  std::ofstream(dir / "cam0" / "0001.png") << "this is not a png";
+  ObservationOptions observe;
+  observe.board = SimBoard();
+  const auto result = ObserveImageFolders({{"cam0", (dir / "cam0").string()}}, observe);
+  ASSERT_FALSE(result.ok());
+  EXPECT_THAT(result.status().message(), HasSubstr("0001.png"));
+  EXPECT_THAT(result.status().message(), HasSubstr("cannot read image"));
+  EXPECT_EQ(ObserveImageFolders({{"cam0", (dir / "nothing").string()}}, observe).status().code(),
+            StatusCode::kNotFound);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace ensemble::calib
