@@ -14,6 +14,7 @@
 #include "calib/calibrate.h"
 #include "calib/observations.h"
 #include "calib/report.h"
+#include "calib/truth_comparison.h"
 #include "capture/pipeline.h"
 #include "core/calibration_io.h"
 #include "core/studio_config.h"
@@ -107,27 +108,28 @@ Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioCo
   const std::string path = (out / "calibration.yaml").string();
   ENSEMBLE_RETURN_IF_ERROR(WriteCalibration(report.calibration, path));
   ENSEMBLE_RETURN_IF_ERROR(calib::WriteCalibrationReport(report, (out / "calib-report").string()));
-  // Against the truth, in the world frame the floor defined (no alignment).
   ENSEMBLE_ASSIGN_OR_RETURN(const StudioCalibration truth,
                             ReadCalibration(take + "/truth/calibration.yaml"));
-  double focal = 0, centre_m = 0;
-  for (const Camera& cam : report.calibration.cameras) {
-    const Camera& t = *truth.Find(cam.id);
-    focal = std::max(focal, std::abs(cam.intrinsics.fx / t.intrinsics.fx - 1));
-    centre_m = std::max(centre_m, (cam.CentreInWorld() - t.CentreInWorld()).norm());
-  }
+  ENSEMBLE_ASSIGN_OR_RETURN(const calib::TruthComparison compared,
+                            calib::CompareWithTruth(report, truth));
   std::cout << "      " << report.cameras.size() << " cameras from " << report.board_poses
             << " board poses: RMS " << report.rms_px << " px, " << report.outliers.size()
-            << " outlier corners; against the truth: focal length <= " << 100 * focal
-            << " %, camera centres <= " << 1e3 * centre_m << " mm\n      " << path << ", report in "
+            << " outlier corners; against the truth: focal length <= "
+            << 100 * compared.worst_focal_relative
+            << " %, principal point <= " << compared.worst_principal_point_px
+            << " px, camera centres <= " << 1e3 * compared.worst_centre_m << " mm, floor tilt "
+            << compared.floor_tilt_deg << " deg\n      " << path << ", report in "
             << (out / "calib-report").string() << "/index.html\n";
   if (report.rms_px > 0.5) return Internal("the calibration's reprojection RMS exceeds 0.5 px");
   *calibrated = report.calibration;
   return nlohmann::json{{"calibration", path},
                         {"rms_px", report.rms_px},
                         {"board_poses", report.board_poses},
-                        {"worst_focal_error", focal},
-                        {"worst_centre_error_m", centre_m}};
+                        {"worst_focal_error", compared.worst_focal_relative},
+                        {"worst_principal_point_px", compared.worst_principal_point_px},
+                        {"worst_rotation_deg", compared.worst_rotation_deg},
+                        {"worst_centre_error_m", compared.worst_centre_m},
+                        {"floor_tilt_deg", compared.floor_tilt_deg}};
 }
 
 // Stage: the simulated studio performs the scenario twice, each actor alone, with its own

@@ -1,6 +1,7 @@
-// The 16-camera studio calibration end to end on the simulated ChArUco take (about 100 board
-// poses seen by several cameras): board detection, initialization, bundle adjustment and
-// covariance, with the bundle adjustment's wall time against Ceres' own report of its solves.
+// The 16-camera studio calibration end to end on the simulated ChArUco take (every 3rd frame of
+// the board's path: 89 board poses, as `ensemble demo` renders it): board detection,
+// initialization, bundle adjustment and covariance, with the bundle adjustment's wall time
+// against Ceres' own report of its solves, and the result against the truth.
 //
 //   calib_bench [TAKE_DIR] [REPEATS]   TAKE_DIR: a charuco take (rendered there if absent)
 //
@@ -14,6 +15,8 @@
 
 #include "calib/calibrate.h"
 #include "calib/observations.h"
+#include "calib/truth_comparison.h"
+#include "core/calibration_io.h"
 #include "simulators/studio_sim.h"
 
 namespace {
@@ -36,6 +39,7 @@ int main(int argc, char** argv) {
   if (!std::filesystem::exists(take + "/take.json")) {
     sim::SimOptions options;
     options.scenario = "charuco";
+    options.frame_step = 3;
     options.write_silhouettes = options.write_occupancy = options.write_meshes = false;
     std::fprintf(stderr, "rendering the charuco take into %s\n", take.c_str());
     const auto t0 = std::chrono::steady_clock::now();
@@ -90,5 +94,15 @@ int main(int argc, char** argv) {
       Median(covariance), last.cameras.size(), last.board_poses, corners, last.rms_px, Median(ba),
       Median(ceres), Median(ba) / Median(ceres), last.ceres_summary.c_str(),
       detect_s + Median(total));
+  if (const auto truth = ReadCalibration(take + "/truth/calibration.yaml"); truth.ok()) {
+    const auto c = calib::CompareWithTruth(last, *truth).value();
+    std::printf(
+        "against the truth: focal %.4f %%, principal point %.3f px, rotation %.4f deg, centre "
+        "%.2f mm, floor tilt %.4f deg and height %.3f mm; 3σ covers %d of %d parameters (%.1f "
+        "%%)\n",
+        100 * c.worst_focal_relative, c.worst_principal_point_px, c.worst_rotation_deg,
+        1e3 * c.worst_centre_m, c.floor_tilt_deg, 1e3 * c.floor_height_m, c.covered_3sigma,
+        c.parameters, 100.0 * c.covered_3sigma / c.parameters);
+  }
   return 0;
 }

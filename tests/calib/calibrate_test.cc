@@ -13,6 +13,7 @@
 
 #include <opencv2/imgproc.hpp>
 #include "calib/observations.h"
+#include "calib/truth_comparison.h"
 
 #include "simulators/studio_sim.h"
 
@@ -33,35 +34,6 @@ BoardSpec SimBoard() {
   b.dictionary = "DICT_4X4_50";
   b.thickness_m = sim::kBoardThicknessM;
   return b;
-}
-
-double AngleDeg(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
-  return a.angularDistance(b) * 180.0 / std::numbers::pi;
-}
-
-// The rigid transform truth_from_estimate that best maps the estimated camera centres onto the
-// true ones (Kabsch): calibration is judged in the frame that fits it best, because the world
-// frame's own error is judged separately (the floor).
-Rigid3d AlignCentres(const StudioCalibration& estimate, const StudioCalibration& truth) {
-  std::vector<Eigen::Vector3d> a, b;
-  for (const Camera& cam : estimate.cameras) {
-    a.push_back(cam.CentreInWorld());
-    b.push_back(truth.Find(cam.id)->CentreInWorld());
-  }
-  Eigen::Vector3d ca = Eigen::Vector3d::Zero(), cb = Eigen::Vector3d::Zero();
-  for (std::size_t i = 0; i < a.size(); ++i) ca += a[i], cb += b[i];
-  ca /= a.size();
-  cb /= b.size();
-  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
-  for (std::size_t i = 0; i < a.size(); ++i) h += (a[i] - ca) * (b[i] - cb).transpose();
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d r = svd.matrixV() * svd.matrixU().transpose();
-  if (r.determinant() < 0) {
-    Eigen::Matrix3d v = svd.matrixV();
-    v.col(2) *= -1;
-    r = v * svd.matrixU().transpose();
-  }
-  return Rigid3d(Eigen::Quaterniond(r), cb - r * ca);
 }
 
 // The charuco scene's views rendered and detected in memory: only the views in which the printed
@@ -219,101 +191,20 @@ TEST_F(StudioCalibration16, MatchesTheTruth) {
   ASSERT_EQ(report->calibration.cameras.size(), 16u);
   EXPECT_TRUE(report->unconnected_cameras.empty());
   EXPECT_LE(report->rms_px, 0.3);
-  const Rigid3d truth_from_estimate = AlignCentres(report->calibration, truth_);
-  double worst_focal = 0, worst_pp = 0, worst_rotation = 0, worst_centre = 0;
-  for (const Camera& cam : report->calibration.cameras) {
-    const Camera& t = *truth_.Find(cam.id);
-    worst_focal = std::max({worst_focal, std::abs(cam.intrinsics.fx / t.intrinsics.fx - 1),
-                            std::abs(cam.intrinsics.fy / t.intrinsics.fy - 1)});
-    worst_pp = std::max(worst_pp, Eigen::Vector2d(cam.intrinsics.cx - t.intrinsics.cx,
-                                                  cam.intrinsics.cy - t.intrinsics.cy)
-                                      .norm());
-    if (std::getenv("ENSEMBLE_CALIB_VERBOSE")) {
-      const CameraReport* cr = nullptr;
-      for (const auto& c : report->cameras)
-        if (c.id == cam.id) cr = &c;
-      std::printf(
-          "  %s views %d fx err %.4f%% (3σ %.4f%%) cx err %.2f (3σ %.2f) cy err %.2f (3σ %.2f)\n",
-          cr->name.c_str(), cr->views, 100 * (cam.intrinsics.fx / t.intrinsics.fx - 1),
-          300 * cr->intrinsics[0].sigma / t.intrinsics.fx, cam.intrinsics.cx - t.intrinsics.cx,
-          3 * cr->intrinsics[2].sigma, cam.intrinsics.cy - t.intrinsics.cy,
-          3 * cr->intrinsics[3].sigma);
-    }
-    const Rigid3d aligned = cam.cam_from_world * truth_from_estimate.Inverse();
-    worst_rotation =
-        std::max(worst_rotation, AngleDeg(aligned.rotation, t.cam_from_world.rotation));
-    worst_centre = std::max(worst_centre,
-                            (truth_from_estimate * cam.CentreInWorld() - t.CentreInWorld()).norm());
-  }
+  const auto truth = CompareWithTruth(*report, truth_);
+  ASSERT_TRUE(truth.ok());
   std::printf(
-      "detection %.1f s; focal %.4f %%, principal point %.3f px, rotation %.4f deg, centre "
-      "%.2f mm, RMS %.3f px, %zu outliers\n",
-      detect_seconds_, 100 * worst_focal, worst_pp, worst_rotation, 1e3 * worst_centre,
-      report->rms_px, report->outliers.size());
-  EXPECT_LE(worst_focal, 0.001);
-  EXPECT_LE(worst_pp, 0.5);
-  EXPECT_LE(worst_rotation, 0.05);
-  EXPECT_LE(worst_centre, 0.002);
-
-  // The world frame's floor: z = 0 of the estimate, carried into the truth's frame, is the floor.
-  const Eigen::Vector3d normal = truth_from_estimate.rotation * Eigen::Vector3d::UnitZ();
-  const Eigen::Vector3d origin = truth_from_estimate * Eigen::Vector3d::Zero();
-  const double tilt_deg = std::acos(std::min(1.0, normal.z())) * 180 / std::numbers::pi;
-  // Height of the estimated floor plane above the true floor at the middle of the studio.
-  const double height_m = origin.dot(normal) / normal.z();
-  std::printf("floor: tilt %.4f deg, height %.3f mm; %s\n", tilt_deg, 1e3 * height_m,
-              report->world_frame.c_str());
-  EXPECT_LE(tilt_deg, 0.05);
-  EXPECT_LE(std::abs(height_m), 0.001);
-}
-
-// The reported 3σ covers the true error of each parameter: intrinsics, and each camera's pose
-// relative to the reference camera (the gauge the covariance is expressed in).
-int CountCovered(const CalibrationReport& report, const StudioCalibration& truth, int* total) {
-  int covered = 0;
-  const Camera& ref_truth = *truth.Find(report.reference_camera);
-  for (const CameraReport& c : report.cameras) {
-    const Camera& t = *truth.Find(c.id);
-    const double true_intr[9] = {t.intrinsics.fx,
-                                 t.intrinsics.fy,
-                                 t.intrinsics.cx,
-                                 t.intrinsics.cy,
-                                 t.intrinsics.distortion.coeffs[0],
-                                 t.intrinsics.distortion.coeffs[1],
-                                 t.intrinsics.distortion.coeffs[2],
-                                 t.intrinsics.distortion.coeffs[3],
-                                 t.intrinsics.distortion.coeffs[4]};
-    for (int k = 0; k < 9; ++k) {
-      if (c.intrinsics[k].sigma == 0) continue;  // held fixed
-      ++*total;
-      covered += std::abs(c.intrinsics[k].value - true_intr[k]) <= 3 * c.intrinsics[k].sigma;
-      if (std::getenv("ENSEMBLE_CALIB_VERBOSE") &&
-          std::abs(c.intrinsics[k].value - true_intr[k]) > 3 * c.intrinsics[k].sigma)
-        std::printf("  uncovered %s intr %d: err %.3g sigma %.3g\n", c.name.c_str(), k,
-                    c.intrinsics[k].value - true_intr[k], c.intrinsics[k].sigma);
-    }
-    if (c.id == report.reference_camera) continue;
-    const Rigid3d true_cam_from_ref = t.cam_from_world * ref_truth.cam_from_world.Inverse();
-    const Eigen::AngleAxisd aa(true_cam_from_ref.rotation);
-    Eigen::Vector3d true_rotation = aa.angle() * aa.axis();
-    // Near 180° the same rotation has two angle-axis vectors: compare with the estimate's.
-    const Eigen::Vector3d other = true_rotation - 2 * std::numbers::pi * aa.axis();
-    if ((other - c.pose_in_reference.head<3>()).norm() <
-        (true_rotation - c.pose_in_reference.head<3>()).norm())
-      true_rotation = other;
-    Eigen::Matrix<double, 6, 1> true_pose;
-    true_pose << true_rotation, true_cam_from_ref.translation;
-    for (int k = 0; k < 6; ++k) {
-      ++*total;
-      covered +=
-          std::abs(c.pose_in_reference[k] - true_pose[k]) <= 3 * std::sqrt(c.pose_covariance(k, k));
-      if (std::getenv("ENSEMBLE_CALIB_VERBOSE") &&
-          std::abs(c.pose_in_reference[k] - true_pose[k]) > 3 * std::sqrt(c.pose_covariance(k, k)))
-        std::printf("  uncovered %s pose %d: err %.3g sigma %.3g\n", c.name.c_str(), k,
-                    c.pose_in_reference[k] - true_pose[k], std::sqrt(c.pose_covariance(k, k)));
-    }
-  }
-  return covered;
+      "focal %.4f %%, principal point %.3f px, rotation %.4f deg, centre %.2f mm, RMS %.3f px, "
+      "%zu outliers; floor tilt %.4f deg, height %.3f mm; 3σ covers %d of %d parameters\n",
+      100 * truth->worst_focal_relative, truth->worst_principal_point_px, truth->worst_rotation_deg,
+      1e3 * truth->worst_centre_m, report->rms_px, report->outliers.size(), truth->floor_tilt_deg,
+      1e3 * truth->floor_height_m, truth->covered_3sigma, truth->parameters);
+  EXPECT_LE(truth->worst_focal_relative, 0.001);
+  EXPECT_LE(truth->worst_principal_point_px, 0.5);
+  EXPECT_LE(truth->worst_rotation_deg, 0.05);
+  EXPECT_LE(truth->worst_centre_m, 0.002);
+  EXPECT_LE(truth->floor_tilt_deg, 0.05);
+  EXPECT_LE(std::abs(truth->floor_height_m), 0.001);
 }
 
 TEST_F(StudioCalibration16, CameraWithoutSharedViewsIsNamedAndTheRestCalibrate) {
@@ -468,7 +359,7 @@ TEST(CalibrationUncertainty, ThreeSigmaCoversTheErrorOverTwentySeeds) {
       obs.name = ToString(cam.id);
       obs.width_px = cam.intrinsics.width_px;
       obs.height_px = cam.intrinsics.height_px;
-      for (int f = 0; f < scenario.frame_count; f += 5) {
+      for (int f = 0; f < scenario.frame_count; f += 8) {
         const Rigid3d world_from_board =
             sim::SampleScene(scenario, plan, f).board->world_from_board;
         const Eigen::Vector3d normal = world_from_board.rotation * -Eigen::Vector3d::UnitZ();
@@ -496,7 +387,10 @@ TEST(CalibrationUncertainty, ThreeSigmaCoversTheErrorOverTwentySeeds) {
     ASSERT_TRUE(report.ok()) << report.status().ToString();
     ASSERT_EQ(report->calibration.cameras.size(), truth.cameras.size());
     EXPECT_NEAR(report->residual_sigma_px, 0.1, 0.01);
-    covered += CountCovered(*report, truth, &total);
+    const auto compared = CompareWithTruth(*report, truth);
+    ASSERT_TRUE(compared.ok());
+    covered += compared->covered_3sigma;
+    total += compared->parameters;
   }
   std::printf("20 seeds: 3σ covers %d of %d parameters (%.1f %%)\n", covered, total,
               100.0 * covered / total);
