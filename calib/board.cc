@@ -65,6 +65,12 @@ Status BoardSpec::Validate() const {
   if (!(thickness_m >= 0 && thickness_m < 0.5)) {
     return InvalidArgument("thickness_m must be in [0, 0.5) m");
   }
+  if (type == BoardType::kChessboard && (rows + cols) % 2 == 0) {
+    return InvalidArgument(
+        "a chessboard of " + std::to_string(rows) + " x " + std::to_string(cols) +
+        " squares looks the same turned round, so its corners could be "
+        "numbered from either end: use one odd and one even count (e.g. 7 x 10)");
+  }
   if (type == BoardType::kCharuco) {
     if (rows % 2 == 0) {
       return InvalidArgument("rows is " + std::to_string(rows) +

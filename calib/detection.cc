@@ -67,7 +67,21 @@ Result<BoardDetection> DetectChessboard(const cv::Mat& gray8, const BoardSpec& b
                                    cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY)) {
     return detection;
   }
-  // A chessboard is found whole, row by row from the top-left as OpenCV orders it.
+  // A chessboard is found whole, row by row, but OpenCV may start from either end. Square (0, 0)
+  // (diagonally before corner 0) is black on our boards; when it is white here, the board was
+  // numbered from the other end (Validate() refuses boards that look the same turned round).
+  const int per_row = board.cols - 1;
+  const cv::Point2f outside =
+      corners[0] - 0.5f * (corners[1] - corners[0]) - 0.5f * (corners[per_row] - corners[0]);
+  // Square (0, 1), beside it in the first row, is the other colour.
+  const cv::Point2f beside =
+      corners[0] + 0.5f * (corners[1] - corners[0]) - 0.5f * (corners[per_row] - corners[0]);
+  auto at = [&](cv::Point2f p) {
+    const int x = std::clamp(static_cast<int>(std::lround(p.x)), 0, gray8.cols - 1);
+    const int y = std::clamp(static_cast<int>(std::lround(p.y)), 0, gray8.rows - 1);
+    return static_cast<int>(gray8.at<std::uint8_t>(y, x));
+  };
+  if (at(outside) > at(beside)) std::reverse(corners.begin(), corners.end());
   for (std::size_t k = 0; k < corners.size(); ++k) {
     detection.ids.push_back(static_cast<int>(k));
     detection.pixels.emplace_back(corners[k].x, corners[k].y);

@@ -11,6 +11,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include "calib/observations.h"
 #include "calib/truth_comparison.h"
@@ -435,6 +436,7 @@ TEST(BoardFile, ReadsAValidFileAndNamesTheWrongField) {
       {"type: charuco\nrows: 7\ncols: 5\nsquare_m: 0.1\nmarker_m: 0.07\ndictionary: DICT_9X9\n",
        "dictionary 'DICT_9X9' is not one of"},
       {"type: chessboard\nrows: 7\ncolls: 5\nsquare_m: 0.1\n", "colls"},
+      {"type: chessboard\nrows: 7\ncols: 9\nsquare_m: 0.1\n", "looks the same turned round"},
       {"type: circles\nrows: 7\ncols: 5\nsquare_m: 0.1\n", "'type' must be charuco or chessboard"},
   };
   for (const Case& c : cases) {
@@ -459,6 +461,57 @@ TEST(ImageFolders, AnUnreadableImageIsNamed) {
   EXPECT_THAT(result.status().message(), HasSubstr("cannot read image"));
   EXPECT_EQ(ObserveImageFolders({{"cam0", (dir / "nothing").string()}}, observe).status().code(),
             StatusCode::kNotFound);
+  fs::remove_all(dir);
+}
+
+// A chessboard drawn with known corners, warped by a known homography and blurred a little,
+// read from a folder of images: every inner corner is found, in order, where it is.
+TEST(ImageFolders, FindsAChessboardWhereItIs) {
+  BoardSpec board;
+  board.type = BoardType::kChessboard;
+  board.rows = 7;
+  board.cols = 10;
+  board.square_m = 0.03;
+  ASSERT_TRUE(board.Validate().ok());
+  constexpr int kSquarePx = 40, kMarginPx = 60;
+  cv::Mat flat(2 * kMarginPx + board.rows * kSquarePx, 2 * kMarginPx + board.cols * kSquarePx,
+               CV_8UC1, cv::Scalar(255));
+  for (int r = 0; r < board.rows; ++r)
+    for (int c = 0; c < board.cols; ++c)
+      if ((r + c) % 2 == 0)
+        flat(cv::Rect(kMarginPx + c * kSquarePx, kMarginPx + r * kSquarePx, kSquarePx, kSquarePx))
+            .setTo(0);
+  const cv::Matx33d h(0.9, 0.12, 60, -0.08, 0.95, 40, 1e-4, 5e-5, 1);
+  cv::Mat image;
+  cv::warpPerspective(flat, image, cv::Mat(h), cv::Size(640, 560), cv::INTER_AREA,
+                      cv::BORDER_CONSTANT, cv::Scalar(255));
+  cv::GaussianBlur(image, image, cv::Size(3, 3), 0.6);
+  const fs::path dir = fs::temp_directory_path() / "ensemble-calib-chessboard";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "cam0");
+  ASSERT_TRUE(cv::imwrite((dir / "cam0" / "0001.png").string(), image));
+  ObservationOptions observe;
+  observe.board = board;
+  const auto observed = ObserveImageFolders({{"left", (dir / "cam0").string()}}, observe);
+  ASSERT_TRUE(observed.ok()) << observed.status().ToString();
+  ASSERT_EQ(observed->size(), 1u);
+  EXPECT_EQ((*observed)[0].name, "left");
+  EXPECT_EQ((*observed)[0].width_px, 640);
+  const BoardDetection& d = (*observed)[0].views.at("0001");
+  ASSERT_EQ(static_cast<int>(d.size()), board.corner_count());
+  double worst = 0;
+  for (std::size_t k = 0; k < d.size(); ++k) {
+    const int id = d.ids[k], r = id / (board.cols - 1) + 1, c = id % (board.cols - 1) + 1;
+    // Pixel centres are at integers: the flat image's corner between pixels sits at x − 0.5.
+    const cv::Vec3d flat_px(kMarginPx + c * kSquarePx - 0.5, kMarginPx + r * kSquarePx - 0.5, 1);
+    const cv::Vec3d q = h * flat_px;
+    worst = std::max(worst, (d.pixels[k] - Eigen::Vector2d(q[0] / q[2], q[1] / q[2])).norm());
+    if (k < 3 || k == 9 || k + 1 == d.size())
+      std::printf("%d: %.1f %.1f vs %.1f %.1f\n", id, d.pixels[k].x(), d.pixels[k].y(), q[0] / q[2],
+                  q[1] / q[2]);
+  }
+  std::printf("chessboard: %zu corners, worst error %.3f px\n", d.size(), worst);
+  EXPECT_LT(worst, 0.15);
   fs::remove_all(dir);
 }
 
