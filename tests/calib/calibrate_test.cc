@@ -173,6 +173,13 @@ class StudioCalibration16 : public ::testing::Test {
     return options;
   }
 
+  // The checks, run one after the other on one render of the studio (each TEST is a process of
+  // its own under ctest, and the render takes minutes).
+  static void MatchesTheTruth();
+  static void CameraWithoutSharedViewsIsNamedAndTheRestCalibrate();
+  static void OneCameraGivesItsIntrinsics();
+  static void DetectedCornersLieOnTheTrueProjections();
+
   static std::vector<std::string> floor_views_;
   static std::vector<CameraObservations> observations_;
   static StudioCalibration truth_;
@@ -183,7 +190,7 @@ std::vector<CameraObservations> StudioCalibration16::observations_;
 StudioCalibration StudioCalibration16::truth_;
 double StudioCalibration16::detect_seconds_ = 0;
 
-TEST_F(StudioCalibration16, MatchesTheTruth) {
+void StudioCalibration16::MatchesTheTruth() {
   ASSERT_EQ(observations_.size(), 16u);
   EXPECT_EQ(floor_views_.size(), 15u);
   const auto report = Calibrate(observations_, Options());
@@ -208,7 +215,7 @@ TEST_F(StudioCalibration16, MatchesTheTruth) {
   EXPECT_LE(std::abs(truth->floor_height_m), 0.001);
 }
 
-TEST_F(StudioCalibration16, CameraWithoutSharedViewsIsNamedAndTheRestCalibrate) {
+void StudioCalibration16::CameraWithoutSharedViewsIsNamedAndTheRestCalibrate() {
   std::vector<CameraObservations> observations = observations_;
   // Camera 5 saw the board only at instants no other camera did.
   std::map<std::string, BoardDetection> alone;
@@ -223,7 +230,7 @@ TEST_F(StudioCalibration16, CameraWithoutSharedViewsIsNamedAndTheRestCalibrate) 
   EXPECT_THAT(report->warnings.front(), HasSubstr("cam5: shares no board view"));
 }
 
-TEST_F(StudioCalibration16, OneCameraGivesItsIntrinsics) {
+void StudioCalibration16::OneCameraGivesItsIntrinsics() {
   const auto report = Calibrate({observations_[3]}, Options());
   ASSERT_TRUE(report.ok()) << report.status().ToString();
   ASSERT_EQ(report->calibration.cameras.size(), 1u);
@@ -293,7 +300,7 @@ TEST(TakeObservation, ObservesATakeAndCachesItsDetections) {
 }
 
 // Corners in the rendered views lie on the truth's projections of the board.
-TEST_F(StudioCalibration16, DetectedCornersLieOnTheTrueProjections) {
+void StudioCalibration16::DetectedCornersLieOnTheTrueProjections() {
   const sim::Scenario& scenario = *sim::FindScenario("charuco");
   sim::TakePlan plan;
   plan.frame_count = scenario.frame_count;
@@ -335,6 +342,18 @@ TEST_F(StudioCalibration16, DetectedCornersLieOnTheTrueProjections) {
   EXPECT_LT(median, 0.2);
   EXPECT_LT(p95, 1.0);
   EXPECT_LT(mean_offset.norm(), 0.02);
+}
+
+TEST_F(StudioCalibration16, CalibratesTheRenderedStudio) {
+  for (auto [name, check] : {std::pair{"matches the truth", &MatchesTheTruth},
+                             {"a camera without shared views is named, the rest calibrate",
+                              &CameraWithoutSharedViewsIsNamedAndTheRestCalibrate},
+                             {"one camera gives its intrinsics", &OneCameraGivesItsIntrinsics},
+                             {"detected corners lie on the true projections",
+                              &DetectedCornersLieOnTheTrueProjections}}) {
+    SCOPED_TRACE(name);
+    check();
+  }
 }
 
 // Synthetic detections (the true projections plus Gaussian noise) over 20 seeds: the 3σ of the
