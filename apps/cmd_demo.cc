@@ -36,6 +36,7 @@ struct DemoOptions {
   int frames = 25;
   std::string scenario = "handshake";
   std::uint32_t seed = 1;
+  int calib_frame_step = 3;  // every N-th frame of the board's path
 };
 
 void Stage(int index, int count, const std::string& title) {
@@ -65,7 +66,7 @@ Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioCo
                                       StudioCalibration* calibrated) {
   sim::SimOptions sim;
   sim.scenario = "charuco";
-  sim.frame_step = 3;  // a third of the board's path keeps the demo's take at 2.7 GB
+  sim.frame_step = options.calib_frame_step;  // 3: 89 board poses, 2.7 GB for 16 cameras
   sim.rig.camera_count = static_cast<int>(config.cameras.size());
   sim.rig.width_px = config.cameras.front().width_px;
   sim.rig.height_px = config.cameras.front().height_px;
@@ -375,6 +376,10 @@ void RegisterDemoCommand(CLI::App& app, RunFn* run) {
       ->check(CLI::Range(0, 100000))
       ->capture_default_str();
   demo->add_option("--seed", options->seed, "Seed of everything random")->capture_default_str();
+  demo->add_option("--calib-frame-step", options->calib_frame_step,
+                   "Render every N-th frame of the calibration board's path")
+      ->check(CLI::Range(1, 50))
+      ->capture_default_str();
   demo->callback([run, options] { *run = [options] { return RunDemo(*options); }; });
 }
 

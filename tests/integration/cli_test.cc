@@ -100,7 +100,9 @@ TEST_F(Cli, ConfigWithAnUnknownKeyIsRefusedNamingFileLineAndKey) {
 }
 
 TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
-  const CliRun run = Ensemble("demo --cameras 4 --frames 3 --out " + Path("demo"));
+  // Every 6th frame of the board's path (45 poses) keeps the sanitizer pass's render short.
+  const CliRun run =
+      Ensemble("demo --cameras 4 --frames 3 --calib-frame-step 6 --out " + Path("demo"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("all stages passed"));
   EXPECT_THAT(run.output, Not(HasSubstr("ensemble demo:")));  // the prefix of every failure
