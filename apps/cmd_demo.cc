@@ -37,6 +37,7 @@ struct DemoOptions {
   std::string scenario = "handshake";
   std::uint32_t seed = 1;
   int calib_frame_step = 3;  // every N-th frame of the board's path
+  bool calibrate = true;     // false: the later stages use the simulator's true calibration
 };
 
 void Stage(int index, int count, const std::string& title) {
@@ -64,6 +65,15 @@ Result<StudioConfig> StageConfig(const DemoOptions& options, const std::filesyst
 Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioConfig& config,
                                       const std::filesystem::path& out,
                                       StudioCalibration* calibrated) {
+  if (!options.calibrate) {
+    sim::RingRigOptions rig;
+    rig.camera_count = static_cast<int>(config.cameras.size());
+    rig.width_px = config.cameras.front().width_px;
+    rig.height_px = config.cameras.front().height_px;
+    ENSEMBLE_ASSIGN_OR_RETURN(*calibrated, sim::MakeRingRig(rig));
+    std::cout << "      skipped (--no-calibrate): the simulator's true calibration\n";
+    return nlohmann::json{{"calibration", "truth"}};
+  }
   sim::SimOptions sim;
   sim.scenario = "charuco";
   sim.frame_step = options.calib_frame_step;  // 3: 89 board poses, 2.7 GB for 16 cameras
@@ -380,6 +390,9 @@ void RegisterDemoCommand(CLI::App& app, RunFn* run) {
                    "Render every N-th frame of the calibration board's path")
       ->check(CLI::Range(1, 50))
       ->capture_default_str();
+  demo->add_flag(
+      "--no-calibrate{false}", options->calibrate,
+      "Skip the calibration stage: the later stages use the simulator's true calibration");
   demo->callback([run, options] { *run = [options] { return RunDemo(*options); }; });
 }
 

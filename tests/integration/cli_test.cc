@@ -100,9 +100,15 @@ TEST_F(Cli, ConfigWithAnUnknownKeyIsRefusedNamingFileLineAndKey) {
 }
 
 TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
-  // Every 6th frame of the board's path (45 poses) keeps the sanitizer pass's render short.
+  // Every 6th frame of the board's path (45 poses); the sanitizers would take most of the
+  // suite's time rendering it, so there the demo uses the true calibration.
+#if defined(__SANITIZE_ADDRESS__)
+  const std::string calibration = "--no-calibrate";
+#else
+  const std::string calibration = "--calib-frame-step 6";
+#endif
   const CliRun run =
-      Ensemble("demo --cameras 4 --frames 3 --calib-frame-step 6 --out " + Path("demo"));
+      Ensemble("demo --cameras 4 --frames 3 " + calibration + " --out " + Path("demo"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("all stages passed"));
   EXPECT_THAT(run.output, Not(HasSubstr("ensemble demo:")));  // the prefix of every failure
