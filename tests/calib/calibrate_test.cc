@@ -37,6 +37,16 @@ BoardSpec SimBoard() {
   return b;
 }
 
+// A camera's observations before any view: its id, name and image size.
+CameraObservations NoViewsYet(const Camera& cam) {
+  CameraObservations obs;
+  obs.id = cam.id;
+  obs.name = ToString(cam.id);
+  obs.width_px = cam.intrinsics.width_px;
+  obs.height_px = cam.intrinsics.height_px;
+  return obs;
+}
+
 // The charuco scene's views rendered and detected in memory: only the views in which the printed
 // side faces the camera (there is nothing to detect in the others) and only the board's part of
 // each image. These are the pixels a take of the scene holds there (the noise is a hash of seed,
@@ -55,14 +65,7 @@ std::vector<CameraObservations> ObserveRenderedBoard(const StudioCalibration& ri
   const sim::CharucoSpec spec;
   const BoardSpec board = SimBoard();
   std::vector<CameraObservations> observations;
-  for (const Camera& cam : rig.cameras) {
-    CameraObservations obs;
-    obs.id = cam.id;
-    obs.name = ToString(cam.id);
-    obs.width_px = cam.intrinsics.width_px;
-    obs.height_px = cam.intrinsics.height_px;
-    observations.push_back(obs);
-  }
+  for (const Camera& cam : rig.cameras) observations.push_back(NoViewsYet(cam));
   for (int f = 0; f < plan.frame_count; ++f) {
     const sim::SceneFrame scene = sim::SampleScene(scenario, plan, f);
     const Rigid3d& world_from_board = scene.board->world_from_board;
@@ -374,11 +377,7 @@ TEST(CalibrationUncertainty, ThreeSigmaCoversTheErrorOverTwentySeeds) {
     std::normal_distribution<double> noise(0.0, 0.1);
     std::vector<CameraObservations> observations;
     for (const Camera& cam : truth.cameras) {
-      CameraObservations obs;
-      obs.id = cam.id;
-      obs.name = ToString(cam.id);
-      obs.width_px = cam.intrinsics.width_px;
-      obs.height_px = cam.intrinsics.height_px;
+      CameraObservations obs = NoViewsYet(cam);
       for (int f = 0; f < scenario.frame_count; f += 8) {
         const Rigid3d world_from_board =
             sim::SampleScene(scenario, plan, f).board->world_from_board;
