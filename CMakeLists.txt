@@ -42,6 +42,7 @@ add_subdirectory(sync)
 add_subdirectory(capture)
 add_subdirectory(simulators)
 add_subdirectory(calib)
+add_subdirectory(reconstruct)
 add_subdirectory(apps)
 
 if(ENSEMBLE_BUILD_TESTS)

@@ -1,0 +1,2 @@
+# One line per suite.
+ensemble_test(silhouette_mask_test SOURCES silhouette_mask_test.cc LIBS ensemble_reconstruct)
