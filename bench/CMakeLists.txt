@@ -13,3 +13,7 @@ target_link_libraries(throughput_bench PRIVATE ensemble_capture)
 add_executable(calib_bench calib/calib_bench.cc)
 ensemble_target_defaults(calib_bench)
 target_link_libraries(calib_bench PRIVATE ensemble_calib ensemble_simulators)
+
+add_executable(hull_bench reconstruct/hull_bench.cc)
+ensemble_target_defaults(hull_bench)
+target_link_libraries(hull_bench PRIVATE ensemble_reconstruct ensemble_simulators opencv_imgcodecs)

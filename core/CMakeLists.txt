@@ -8,6 +8,7 @@ add_library(ensemble_core
   log.cc
   mesh.cc
   occupancy.cc
+  parallel.cc
   status.cc
   take.cc
   studio_config.cc

@@ -16,6 +16,7 @@
 
 #include "core/calibration_io.h"
 #include "core/image.h"
+#include "core/parallel.h"
 #include "simulators/primitives.h"
 #include "simulators/textures.h"
 
@@ -88,7 +89,6 @@ class Renderer {
   std::shared_ptr<const Textures> textures_;
 };
 
-// Runs fn(i) for i in [0, n) on `threads` threads (0: one per core).
-void ParallelFor(int n, int threads, const std::function<void(int)>& fn);
+using ensemble::ParallelFor;  // core/parallel.h
 
 }  // namespace ensemble::sim

@@ -1,0 +1,194 @@
+// The visual hull on the simulated studio: 16 × 1600×1200 true silhouettes (the renderer's label
+// images, cached as PNG) → hull at several voxel sizes, camera counts and thread counts, against
+// the dense carving of the same silhouettes measured in the same run.
+//
+//   hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] [--only VOXEL_M CAMS THREADS]
+//
+// Prints medians over frames × repeats (milliseconds per frame set) and the speed-up over dense.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "reconstruct/visual_hull.h"
+#include "simulators/renderer.h"
+#include "simulators/studio_rig.h"
+#include "simulators/studio_sim.h"
+
+namespace fs = std::filesystem;
+using namespace ensemble;
+using namespace ensemble::reconstruct;
+
+namespace {
+
+double CpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return 1e3 * t.tv_sec + 1e-6 * t.tv_nsec;
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+// Silhouettes of the handshake at `frames`, rendered once and cached.
+std::vector<std::vector<SilhouetteMask>> LoadOrRender(const StudioCalibration& rig,
+                                                      const std::vector<int>& frames,
+                                                      const fs::path& cache) {
+  std::vector<std::vector<SilhouetteMask>> sets;
+  std::unique_ptr<sim::Renderer> renderer;
+  const sim::Scenario& scenario = *sim::FindScenario("handshake");
+  sim::TakePlan plan;
+  plan.actors = {0, 1};
+  plan.frame_count = scenario.frame_count;
+  for (int frame : frames) {
+    std::vector<SilhouetteMask> masks(rig.cameras.size());
+    std::vector<fs::path> paths;
+    bool cached = true;
+    for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
+      paths.push_back(cache / ("f" + std::to_string(frame) + "_cam" + std::to_string(c) + ".png"));
+      cached = cached && fs::exists(paths.back());
+    }
+    if (!cached) {
+      if (!renderer) {
+        renderer = std::make_unique<sim::Renderer>(
+            rig, sim::DrawColorResponses(static_cast<int>(rig.cameras.size()), 1, false),
+            sim::LookOptions(), sim::LoadTextures().value());
+      }
+      std::fprintf(stderr, "rendering frame %d ...\n", frame);
+      const sim::SceneFrame scene = sim::SampleScene(scenario, plan, frame);
+      fs::create_directories(cache);
+      sim::ParallelFor(static_cast<int>(rig.cameras.size()), 0, [&](int c) {
+        Image image;
+        std::vector<std::uint8_t> labels;
+        renderer->Render(c, scene.primitives, frame, PixelFormat::kMono8, &image, &labels);
+        const cv::Mat mat(image.height_px(), image.width_px(), CV_8UC1, labels.data());
+        cv::imwrite(paths[c].string(), mat != 0);
+      });
+    }
+    for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
+      masks[c] = SilhouetteMask::FromMat(cv::imread(paths[c].string(), cv::IMREAD_GRAYSCALE));
+    }
+    sets.push_back(std::move(masks));
+  }
+  return sets;
+}
+
+struct Timing {
+  double ms = 0;
+  double cpu_ms = 0;  // CPU time of all threads: less disturbed by other load than wall time
+  double tables_ms = 0;
+  double voxel_tests = 0;
+  double occupied = 0;
+  double cells = 0;
+  double footprints = 0;
+};
+
+Timing Run(const StudioCalibration& rig, const std::vector<std::vector<SilhouetteMask>>& sets,
+           int camera_count, double voxel_m, int threads, int repeats, bool dense) {
+  std::vector<Camera> cameras;
+  std::vector<int> indices;
+  const int step = static_cast<int>(rig.cameras.size()) / camera_count;
+  for (int c = 0; c < camera_count; ++c) {
+    cameras.push_back(rig.cameras[c * step]);
+    indices.push_back(c * step);
+  }
+  HullOptions options;
+  options.grid = HullOptions::DefaultGrid(voxel_m);
+  options.threads = threads;
+  const VisualHull hull = VisualHull::Create(cameras, options).value();
+  std::vector<double> ms, cpu_ms, tables_ms, tests, occupied, cells, footprints;
+  for (int r = 0; r < repeats; ++r) {
+    for (const auto& set : sets) {
+      std::vector<const SilhouetteMask*> masks;
+      for (int i : indices) masks.push_back(&set[i]);
+      HullStats stats;
+      const auto start = std::chrono::steady_clock::now();
+      const double cpu_start = CpuMs();
+      const OccupancyGrid grid =
+          (dense ? hull.CarveDense(masks, &stats) : hull.Carve(masks, &stats)).value();
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+              .count());
+      cpu_ms.push_back(CpuMs() - cpu_start);
+      tables_ms.push_back(1e3 * stats.tables_s);
+      tests.push_back(static_cast<double>(stats.voxel_tests));
+      occupied.push_back(static_cast<double>(grid.occupied.size()));
+      cells.push_back(static_cast<double>(stats.cells_visited));
+      footprints.push_back(static_cast<double>(stats.footprint_tests));
+    }
+  }
+  return {Median(ms),       Median(cpu_ms), Median(tables_ms), Median(tests),
+          Median(occupied), Median(cells),  Median(footprints)};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fs::path cache = "/tmp/ensemble-hull-bench";
+  int frame_count = 3, repeats = 3;
+  bool dense = true;
+  double only_voxel_m = 0;
+  int only_cams = 0, only_threads = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--cache" && i + 1 < argc) {
+      cache = argv[++i];
+    } else if (arg == "--frames" && i + 1 < argc) {
+      frame_count = std::stoi(argv[++i]);
+    } else if (arg == "--repeats" && i + 1 < argc) {
+      repeats = std::stoi(argv[++i]);
+    } else if (arg == "--only" && i + 3 < argc) {
+      only_voxel_m = std::stod(argv[++i]);
+      only_cams = std::stoi(argv[++i]);
+      only_threads = std::stoi(argv[++i]);
+      dense = false;
+    } else if (arg == "--no-dense") {
+      dense = false;
+    } else {
+      std::fprintf(stderr,
+                   "usage: hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] "
+                   "[--only VOXEL_M CAMS THREADS]\n");
+      return 2;
+    }
+  }
+  const StudioCalibration rig = sim::MakeRingRig(sim::RingRigOptions()).value();
+  std::vector<int> frames;
+  for (int f = 0; f < frame_count; ++f) frames.push_back(100 + 50 * f);
+  const auto sets = LoadOrRender(rig, frames, cache);
+
+  std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
+              frame_count);
+  std::printf("%8s %5s %7s %10s %10s %10s %10s %11s %12s %10s\n", "voxel", "cams", "threads",
+              "ms/set", "cpu ms", "tables ms", "cells", "footprints", "voxel tests", "occupied");
+  for (double voxel_m : {0.02, 0.01, 0.005, 0.0025}) {
+    for (int cams : {4, 8, 16}) {
+      for (int threads : {1, 2}) {
+        if (only_cams &&
+            (voxel_m != only_voxel_m || cams != only_cams || threads != only_threads)) {
+          continue;
+        }
+        const Timing t = Run(rig, sets, cams, voxel_m, threads, repeats, false);
+        std::printf("%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f\n",
+                    voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.tables_ms, t.cells,
+                    t.footprints, t.voxel_tests, t.occupied);
+      }
+    }
+  }
+  if (dense) {
+    const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
+    const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
+    std::printf("\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms, dense %.1f ms: %.1fx\n",
+                fast.ms, slow.ms, slow.ms / fast.ms);
+    std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
+                fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
+  }
+  return 0;
+}
