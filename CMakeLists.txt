@@ -30,6 +30,8 @@ find_package(fmt REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 2.1 REQUIRED)
 find_package(cppzmq REQUIRED)
+find_package(TinyGLTF REQUIRED)
+find_package(draco REQUIRED)
 
 if(ENSEMBLE_BUILD_FUZZ)
   # Fuzzing builds only the targets under bench/fuzz, with clang's libFuzzer.

@@ -16,10 +16,12 @@ add_executable(ensemble
   cmd_capture.cc
   cmd_config.cc
   cmd_demo.cc
+  cmd_reconstruct.cc
+  cmd_reconstruct_worker.cc
   cmd_sim.cc
   cmd_status.cc
   cmd_take.cc
 )
 ensemble_target_defaults(ensemble)
 target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(ensemble PRIVATE ensemble_core ensemble_calib ensemble_capture ensemble_simulators CLI11::CLI11 opencv_imgcodecs)
+target_link_libraries(ensemble PRIVATE ensemble_core ensemble_calib ensemble_capture ensemble_reconstruct ensemble_simulators CLI11::CLI11 opencv_imgcodecs)

@@ -22,6 +22,8 @@
 #include "core/time.h"
 #include "core/transport.h"
 #include "core/wire.h"
+#include "reconstruct/pipeline.h"
+#include "reconstruct/truth_comparison.h"
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 
@@ -38,6 +40,7 @@ struct DemoOptions {
   std::uint32_t seed = 1;
   int calib_frame_step = 3;  // every N-th frame of the board's path
   bool calibrate = true;     // false: the later stages use the simulator's true calibration
+  bool reconstruct = true;
 };
 
 void Stage(int index, int count, const std::string& title) {
@@ -310,6 +313,91 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
                         {"underruns", underruns}};
 }
 
+// Stage: the empty studio recorded for the background models, then the first separately
+// captured take reconstructed with the studio's calibration and checked against the simulator's
+// truth, and the live-captured take reconstructed into meshes.
+Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const StudioConfig& config,
+                                        const std::filesystem::path& out,
+                                        const std::string& source_take,
+                                        const std::string& captured_take,
+                                        const std::string& calibration_path) {
+  if (!options.reconstruct) {
+    std::cout << "      skipped (--no-reconstruct)\n";
+    return nlohmann::json{{"reconstruction", "skipped"}};
+  }
+  sim::SimOptions empty;
+  empty.scenario = "empty";
+  empty.frames = 10;
+  empty.rig.camera_count = static_cast<int>(config.cameras.size());
+  empty.rig.width_px = config.cameras.front().width_px;
+  empty.rig.height_px = config.cameras.front().height_px;
+  empty.pixel_format = config.cameras.front().pixel_format;
+  empty.seed = options.seed;
+  empty.write_silhouettes = empty.write_occupancy = empty.write_meshes = false;
+  const std::string empty_dir = (out / "takes" / "empty").string();
+  std::error_code ec;
+  std::filesystem::remove_all(empty_dir, ec);
+  ENSEMBLE_RETURN_IF_ERROR(sim::RenderTakes(empty, empty_dir, nullptr).status());
+  std::cout << "      " << empty_dir << ": 10 frames of the empty studio (the background)\n";
+
+  reconstruct::TakeReconstructOptions recon;
+  recon.background_take = empty_dir;
+  recon.calibration_path = calibration_path;
+  // The truth's grid (the studio floor, 4 x 4 x 2.2 m at 1 cm), so the hull compares voxel for
+  // voxel; the carver spends nothing on the empty part of it.
+  recon.reconstruct.hull.grid = sim::StudioGrid(0.01);
+  recon.write_silhouettes = true;
+  auto last = std::chrono::steady_clock::now();
+  auto progress = [&](std::int64_t done, std::int64_t total) {
+    if (std::chrono::steady_clock::now() - last > std::chrono::seconds(5) || done == total) {
+      last = std::chrono::steady_clock::now();
+      std::cout << "      reconstructed " << done << "/" << total << " frame sets" << std::endl;
+    }
+  };
+  const std::string source_out = (out / "reconstruction" / "A").string();
+  std::filesystem::remove_all(source_out, ec);
+  ENSEMBLE_ASSIGN_OR_RETURN(const reconstruct::TakeReconstructSummary source,
+                            reconstruct::ReconstructTake(source_take, source_out, recon, progress));
+  if (!source.failures.empty()) return Internal(source.failures.front());
+  ENSEMBLE_ASSIGN_OR_RETURN(const reconstruct::TruthComparison truth,
+                            reconstruct::CompareReconstructionWithTruth(source_take, source_out));
+  std::cout << "      " << source_take << ": " << source.frames_done << " frame sets, "
+            << 1e3 * source.median_frame_s << " ms each (hull + mesh "
+            << 1e3 * source.median_hull_mesh_s
+            << " ms); against the truth: silhouette IoU >= " << truth.worst_median_silhouette_iou
+            << " (median per camera), hull IoU >= " << truth.worst_hull_iou << ", meshes "
+            << (truth.all_meshes_watertight_and_manifold ? "watertight and manifold"
+                                                         : "NOT all watertight and manifold")
+            << "\n";
+  if (truth.worst_median_silhouette_iou < 0.98 || !truth.all_meshes_watertight_and_manifold) {
+    return Internal("the reconstruction of " + source_take + " misses the truth");
+  }
+  // Fewer than 8 views leave a hull far larger than the body: only a full studio is held to it.
+  if (config.cameras.size() >= 8 && truth.worst_hull_iou < 0.9) {
+    return Internal("the hull of " + source_take + " has IoU " +
+                    std::to_string(truth.worst_hull_iou) + " against the truth (< 0.9)");
+  }
+
+  recon.write_silhouettes = false;
+  recon.calibration_path.clear();  // the captured take carries the calibration it was recorded with
+  const std::string captured_out = captured_take + "/results";
+  ENSEMBLE_ASSIGN_OR_RETURN(
+      const reconstruct::TakeReconstructSummary captured,
+      reconstruct::ReconstructTake(captured_take, captured_out, recon, progress));
+  std::cout << "      " << captured_take << ": " << captured.frames_done << " meshes in "
+            << captured_out << "/meshes (" << captured.failures.size() << " frame sets failed)\n";
+  if (captured.frames_done == 0) return Internal("no frame set of the captured take reconstructed");
+  return nlohmann::json{{"source_take", source_take},
+                        {"source_results", source_out},
+                        {"median_frame_ms", 1e3 * source.median_frame_s},
+                        {"median_hull_mesh_ms", 1e3 * source.median_hull_mesh_s},
+                        {"worst_median_silhouette_iou", truth.worst_median_silhouette_iou},
+                        {"worst_hull_iou", truth.worst_hull_iou},
+                        {"captured_results", captured_out},
+                        {"captured_meshes", captured.frames_done},
+                        {"captured_failures", captured.failures}};
+}
+
 int RunDemo(const DemoOptions& options) {
   const sim::Scenario* scenario = sim::FindScenario(options.scenario);
   if (scenario == nullptr || scenario->kind != sim::SceneKind::kInteraction) {
@@ -324,7 +412,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 6;
+  constexpr int kStages = 7;
   int stage = 0;
   nlohmann::json summary;
   // Runs one stage: its title, its result into the summary under `key`, or the failure.
@@ -359,7 +447,12 @@ int RunDemo(const DemoOptions& options) {
       run("live capture: simulated cameras -> trigger index -> ZeroMQ -> assembly -> recorder",
           "capture", [&] { return StageCapture(*config, takes.front(), calibration, out); }) &&
       run("frame transport (wire format over ZeroMQ)", "transport",
-          [&] { return StageTransport(takes.front()); });
+          [&] { return StageTransport(takes.front()); }) &&
+      run("reconstruction: silhouettes -> visual hull -> coloured meshes", "reconstruction", [&] {
+        return StageReconstruct(options, *config, out, takes.front(),
+                                summary["capture"]["take"].get<std::string>(),
+                                options.calibrate ? (out / "calibration.yaml").string() : "");
+      });
   if (!passed) return kExitFailure;
   std::ofstream((out / "demo.json").string()) << summary.dump(2) << "\n";
   std::cout << "demo: all stages passed; summary in " << (out / "demo.json").string() << "\n";
@@ -393,6 +486,7 @@ void RegisterDemoCommand(CLI::App& app, RunFn* run) {
   demo->add_flag(
       "--no-calibrate{false}", options->calibrate,
       "Skip the calibration stage: the later stages use the simulator's true calibration");
+  demo->add_flag("--no-reconstruct{false}", options->reconstruct, "Skip the reconstruction stage");
   demo->callback([run, options] { *run = [options] { return RunDemo(*options); }; });
 }
 

@@ -23,6 +23,9 @@ void RegisterCamerasCommand(CLI::App& app, RunFn* run);
 void RegisterCaptureCommand(CLI::App& app, RunFn* run);
 void RegisterConfigCommand(CLI::App& app, RunFn* run);
 void RegisterDemoCommand(CLI::App& app, RunFn* run);
+void RegisterReconstructCommand(CLI::App& app, RunFn* run);
+// `ensemble reconstruct worker` (apps/cmd_reconstruct_worker.cc), a subcommand of `reconstruct`.
+void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run);
 void RegisterSimCommand(CLI::App& app, RunFn* run);
 void RegisterStatusCommand(CLI::App& app, RunFn* run);
 void RegisterTakeCommand(CLI::App& app, RunFn* run);

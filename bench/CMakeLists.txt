@@ -17,3 +17,11 @@ target_link_libraries(calib_bench PRIVATE ensemble_calib ensemble_simulators)
 add_executable(hull_bench reconstruct/hull_bench.cc)
 ensemble_target_defaults(hull_bench)
 target_link_libraries(hull_bench PRIVATE ensemble_reconstruct ensemble_simulators opencv_imgcodecs)
+
+add_executable(silhouette_bench reconstruct/silhouette_bench.cc)
+ensemble_target_defaults(silhouette_bench)
+target_link_libraries(silhouette_bench PRIVATE ensemble_reconstruct ensemble_simulators)
+
+add_executable(mesh_bench reconstruct/mesh_bench.cc)
+ensemble_target_defaults(mesh_bench)
+target_link_libraries(mesh_bench PRIVATE ensemble_reconstruct ensemble_simulators)

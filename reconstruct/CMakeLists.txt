@@ -3,7 +3,8 @@ file(GLOB ENSEMBLE_RECONSTRUCT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_
 add_library(ensemble_reconstruct ${ENSEMBLE_RECONSTRUCT_SOURCES})
 ensemble_target_defaults(ensemble_reconstruct)
 target_link_libraries(ensemble_reconstruct PUBLIC ensemble_core ensemble_calib opencv_core
-                      PRIVATE opencv_imgproc opencv_video Threads::Threads)
+                      PRIVATE opencv_imgproc opencv_video Threads::Threads TinyGLTF::TinyGLTF
+                              draco::draco)
 # popcount is the carver's inner loop: the instruction, not libgcc's loop, where the CPU has it.
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-mpopcnt ENSEMBLE_HAS_MPOPCNT)

@@ -37,12 +37,20 @@ class SilhouetteMask {
 
   std::int64_t CountForeground() const;
 
+  // The mask grown by `radius_px` pixels in every direction (a square structuring element):
+  // a margin for the hull, whose voxel centres within a pixel of a silhouette's edge would
+  // otherwise round outside.
+  SilhouetteMask Dilated(int radius_px) const;
+
  private:
   int width_px_ = 0;
   int height_px_ = 0;
   int words_per_row_ = 0;
   std::vector<std::uint64_t> bits_;  // bits past width_px in a row are always zero
 };
+
+// |a ∩ b|: pixels foreground in both. Sizes must match (checked).
+std::int64_t SilhouetteIntersection(const SilhouetteMask& a, const SilhouetteMask& b);
 
 // |a ∩ b| / |a ∪ b| over the foreground (1 when both are empty). Sizes must match (checked).
 double SilhouetteIoU(const SilhouetteMask& a, const SilhouetteMask& b);

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <mutex>
 #include <numbers>
+#include <sstream>
+#include <stdexcept>
 
 #include <Eigen/Eigenvalues>
 
@@ -475,6 +477,37 @@ int VisualHull::camera_count() const {
 
 VoxelGridSpec HullOptions::DefaultGrid(double voxel_m) {
   return VoxelGridSpec::Covering(Eigen::Vector3d(-1, -1, 0), Eigen::Vector3d(1, 1, 2), voxel_m);
+}
+
+Result<VoxelGridSpec> VolumeFromText(const std::string& text, double voxel_m) {
+  if (!(voxel_m > 0)) return InvalidArgument("the voxel size must be positive (metres)");
+  if (text.empty()) return HullOptions::DefaultGrid(voxel_m);
+  std::vector<double> v;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    try {
+      std::size_t used = 0;
+      v.push_back(std::stod(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      v.clear();
+      break;
+    }
+  }
+  if (v.size() != 6 || !(v[3] > v[0]) || !(v[4] > v[1]) || !(v[5] > v[2])) {
+    return InvalidArgument("volume '" + text +
+                           "': expected xmin,ymin,zmin,xmax,ymax,zmax in metres (world frame, "
+                           "Z up), each max above its min, e.g. -1,-1,0,1,1,2");
+  }
+  const VoxelGridSpec grid =
+      VoxelGridSpec::Covering({v[0], v[1], v[2]}, {v[3], v[4], v[5]}, voxel_m);
+  if (grid.VoxelCount() > (std::int64_t{4} << 30)) {
+    return InvalidArgument("volume '" + text + "' holds " + std::to_string(grid.VoxelCount()) +
+                           " voxels at " + std::to_string(voxel_m) +
+                           " m; use a larger voxel or a smaller volume");
+  }
+  return grid;
 }
 
 Status HullOptions::Validate() const {

@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/camera_model.h"
@@ -35,13 +36,19 @@ enum class OutsideImage {
 struct HullOptions {
   // The volume carved. Default: 2 × 2 × 2 m above the studio floor's origin at 5 mm.
   VoxelGridSpec grid = DefaultGrid(0.005);
-  OutsideImage outside = OutsideImage::kCarve;
+  // kKeep by default: a studio's cameras rarely all see the whole volume, and an actor near
+  // the ring would lose what the nearest cameras cannot see.
+  OutsideImage outside = OutsideImage::kKeep;
   int threads = 0;  // 0: one per core
 
   // x, y ∈ [−1, 1] m, z ∈ [0, 2] m at `voxel_m`.
   static VoxelGridSpec DefaultGrid(double voxel_m);
   Status Validate() const;
 };
+
+// A volume given as text, "xmin,ymin,zmin,xmax,ymax,zmax" in metres (world frame), at `voxel_m`;
+// empty text gives HullOptions::DefaultGrid. For command lines and configs.
+Result<VoxelGridSpec> VolumeFromText(const std::string& text, double voxel_m);
 
 // What one carve cost.
 struct HullStats {

@@ -126,6 +126,9 @@ TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
     EXPECT_THAT(info.output, HasSubstr("\"frame_sets\""));
   }
   EXPECT_TRUE(std::filesystem::exists(Path("demo/demo.json")));
+  EXPECT_TRUE(std::filesystem::exists(Path("demo/reconstruction/A/meshes/00000.glb")));
+  EXPECT_TRUE(std::filesystem::exists(Path("demo/reconstruction/A/occupancy/00002.occ")));
+  EXPECT_TRUE(std::filesystem::exists(Path("demo/takes/captured/results/reconstruction.json")));
 }
 
 }  // namespace

@@ -33,5 +33,19 @@ TEST(SilhouetteMask, IoUCountsOverlap) {
   EXPECT_DOUBLE_EQ(SilhouetteIoU(a, b), 29.0 / 90.0);
 }
 
+TEST(SilhouetteMask, DilationMatchesOpenCvsSquareDilation) {
+  cv::Mat mat = cv::Mat::zeros(40, 200, CV_8UC1);
+  cv::circle(mat, {63, 20}, 6, 255, cv::FILLED);
+  cv::rectangle(mat, {120, 0}, {128, 3}, 255, cv::FILLED);
+  mat.at<std::uint8_t>(39, 199) = 255;
+  mat.at<std::uint8_t>(10, 0) = 255;
+  for (int r : {1, 2, 3}) {
+    cv::Mat expected;
+    cv::dilate(mat, expected, cv::Mat::ones(2 * r + 1, 2 * r + 1, CV_8UC1));
+    const cv::Mat got = SilhouetteMask::FromMat(mat).Dilated(r).ToMat();
+    EXPECT_EQ(cv::countNonZero(got != expected), 0) << "radius " << r;
+  }
+}
+
 }  // namespace
 }  // namespace ensemble::reconstruct
