@@ -16,6 +16,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "reconstruct/mesh.h"
 #include "reconstruct/visual_hull.h"
 #include "simulators/renderer.h"
 #include "simulators/studio_rig.h"
@@ -89,6 +90,7 @@ struct Timing {
   double occupied = 0;
   double cells = 0;
   double footprints = 0;
+  double mesh_ms = 0;  // MeshFromOccupancy of the hull (hierarchical runs only)
 };
 
 Timing Run(const StudioCalibration& rig, const std::vector<std::vector<SilhouetteMask>>& sets,
@@ -104,7 +106,7 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   options.grid = HullOptions::DefaultGrid(voxel_m);
   options.threads = threads;
   const VisualHull hull = VisualHull::Create(cameras, options).value();
-  std::vector<double> ms, cpu_ms, tables_ms, tests, occupied, cells, footprints;
+  std::vector<double> ms, cpu_ms, tables_ms, tests, occupied, cells, footprints, mesh_ms;
   for (int r = 0; r < repeats; ++r) {
     for (const auto& set : sets) {
       std::vector<const SilhouetteMask*> masks;
@@ -121,12 +123,19 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
       tables_ms.push_back(1e3 * stats.tables_s);
       tests.push_back(static_cast<double>(stats.voxel_tests));
       occupied.push_back(static_cast<double>(grid.occupied.size()));
+      if (!dense) {
+        const auto mesh_start = std::chrono::steady_clock::now();
+        const TriangleMesh mesh = MeshFromOccupancy(grid, MeshOptions()).value();
+        mesh_ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - mesh_start)
+                .count());
+      }
       cells.push_back(static_cast<double>(stats.cells_visited));
       footprints.push_back(static_cast<double>(stats.footprint_tests));
     }
   }
-  return {Median(ms),       Median(cpu_ms), Median(tables_ms), Median(tests),
-          Median(occupied), Median(cells),  Median(footprints)};
+  return {Median(ms),       Median(cpu_ms), Median(tables_ms),  Median(tests),
+          Median(occupied), Median(cells),  Median(footprints), Median(mesh_ms)};
 }
 
 }  // namespace
@@ -166,8 +175,9 @@ int main(int argc, char** argv) {
 
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
-  std::printf("%8s %5s %7s %10s %10s %10s %10s %11s %12s %10s\n", "voxel", "cams", "threads",
-              "ms/set", "cpu ms", "tables ms", "cells", "footprints", "voxel tests", "occupied");
+  std::printf("%8s %5s %7s %10s %10s %10s %10s %10s %11s %12s %10s\n", "voxel", "cams", "threads",
+              "hull ms", "cpu ms", "mesh ms", "tables ms", "cells", "footprints", "voxel tests",
+              "occupied");
   for (double voxel_m : {0.02, 0.01, 0.005, 0.0025}) {
     for (int cams : {4, 8, 16}) {
       for (int threads : {1, 2}) {
@@ -176,8 +186,8 @@ int main(int argc, char** argv) {
           continue;
         }
         const Timing t = Run(rig, sets, cams, voxel_m, threads, repeats, false);
-        std::printf("%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f\n",
-                    voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.tables_ms, t.cells,
+        std::printf("%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f\n",
+                    voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.tables_ms, t.cells,
                     t.footprints, t.voxel_tests, t.occupied);
       }
     }
@@ -185,8 +195,10 @@ int main(int argc, char** argv) {
   if (dense) {
     const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
     const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
-    std::printf("\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms, dense %.1f ms: %.1fx\n",
-                fast.ms, slow.ms, slow.ms / fast.ms);
+    std::printf(
+        "\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms (+ mesh %.2f ms), dense %.1f "
+        "ms: %.1fx\n",
+        fast.ms, fast.mesh_ms, slow.ms, slow.ms / fast.ms);
     std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
                 fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
   }
