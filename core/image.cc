@@ -32,6 +32,23 @@ const FormatInfo& Info(PixelFormat format) {
   return kFormats[0];
 }
 
+// OpenCV names a Bayer pattern by the second and third pixels of its second row, so PFNC's RG
+// (R G / G B) is OpenCV's BG.
+int OpenCvBayerToRgbCode(PixelFormat format, bool edge_aware) {
+  switch (format) {
+    case PixelFormat::kBayerRG8:
+      return edge_aware ? cv::COLOR_BayerBG2RGB_EA : cv::COLOR_BayerBG2RGB;
+    case PixelFormat::kBayerGR8:
+      return edge_aware ? cv::COLOR_BayerGB2RGB_EA : cv::COLOR_BayerGB2RGB;
+    case PixelFormat::kBayerGB8:
+      return edge_aware ? cv::COLOR_BayerGR2RGB_EA : cv::COLOR_BayerGR2RGB;
+    case PixelFormat::kBayerBG8:
+      return edge_aware ? cv::COLOR_BayerRG2RGB_EA : cv::COLOR_BayerRG2RGB;
+    default: ENSEMBLE_CHECK(false, "not a Bayer format"); return 0;
+  }
+}
+}  // namespace
+
 // The colour (0 = R, 1 = G, 2 = B) of the filter at (x, y) of a PFNC Bayer mosaic.
 int BayerChannel(PixelFormat format, int x, int y) {
   // Row-major 2×2 cell, PFNC naming: the letters read the top-left cell left to right, top row
@@ -49,23 +66,6 @@ int BayerChannel(PixelFormat format, int x, int y) {
     default: ENSEMBLE_CHECK(false, "not a Bayer format"); return 0;
   }
 }
-
-// OpenCV names a Bayer pattern by the second and third pixels of its second row, so PFNC's RG
-// (R G / G B) is OpenCV's BG.
-int OpenCvBayerToRgbCode(PixelFormat format, bool edge_aware) {
-  switch (format) {
-    case PixelFormat::kBayerRG8:
-      return edge_aware ? cv::COLOR_BayerBG2RGB_EA : cv::COLOR_BayerBG2RGB;
-    case PixelFormat::kBayerGR8:
-      return edge_aware ? cv::COLOR_BayerGB2RGB_EA : cv::COLOR_BayerGB2RGB;
-    case PixelFormat::kBayerGB8:
-      return edge_aware ? cv::COLOR_BayerGR2RGB_EA : cv::COLOR_BayerGR2RGB;
-    case PixelFormat::kBayerBG8:
-      return edge_aware ? cv::COLOR_BayerRG2RGB_EA : cv::COLOR_BayerRG2RGB;
-    default: ENSEMBLE_CHECK(false, "not a Bayer format"); return 0;
-  }
-}
-}  // namespace
 
 std::string_view PixelFormatName(PixelFormat format) {
   return Info(format).name;

@@ -38,6 +38,8 @@ bool IsValidPixelFormat(std::uint8_t value);
 
 int BytesPerPixel(PixelFormat format);
 bool IsBayer(PixelFormat format);
+// The colour (0 = R, 1 = G, 2 = B) of the filter at pixel (x, y) of a Bayer mosaic (checked).
+int BayerChannel(PixelFormat format, int x, int y);
 
 // An owning, tightly packed image (row stride = width × bytes per pixel).
 class Image {

@@ -53,21 +53,6 @@ int BayerToRgbCode(PixelFormat format) {
   }
 }
 
-// The colour (0 = R, 1 = G, 2 = B) of the filter at (x, y) of a PFNC Bayer mosaic.
-int BayerChannelAt(PixelFormat format, int x, int y) {
-  // PFNC names the top-left 2×2 cell left to right, top row first (RG8 = R G / G B).
-  static constexpr int kRG[4] = {0, 1, 1, 2}, kGR[4] = {1, 0, 2, 1}, kGB[4] = {1, 2, 0, 1},
-                       kBG[4] = {2, 1, 1, 0};
-  const int cell = (y & 1) * 2 + (x & 1);
-  switch (format) {
-    case PixelFormat::kBayerRG8: return kRG[cell];
-    case PixelFormat::kBayerGR8: return kGR[cell];
-    case PixelFormat::kBayerGB8: return kGB[cell];
-    case PixelFormat::kBayerBG8: return kBG[cell];
-    default: ENSEMBLE_CHECK(false, "not a Bayer format"); return 0;
-  }
-}
-
 // Rows [y0, y1) of `frame` as RGB8 (row y at row y - y0 of the result); Bayer mosaics are
 // demosaiced exactly as a whole-image cv::cvtColor would (the halo rows give the neighbours).
 // `work` is scratch space owned by the caller; it never refers to the frame's pixels, so it can
@@ -412,7 +397,7 @@ CellLayout LayoutOf(PixelFormat format) {
   CellLayout l{};
   int greens = 0;
   for (int k = 0; k < 4; ++k) {
-    switch (BayerChannelAt(format, k & 1, k >> 1)) {
+    switch (BayerChannel(format, k & 1, k >> 1)) {
       case 0: l.r = k; break;
       case 1: (greens++ ? l.g2 : l.g1) = k; break;
       default: l.b = k; break;
@@ -806,7 +791,7 @@ void PeelDemosaicRim(const BackgroundModel::Data& d, const Image& frame, cv::Mat
   const float k = static_cast<float>(d.options.edge_sample_sigma);
   int channel[2][2];  // of the first two pixels of even and odd rows
   for (int y = 0; y < 2; ++y) {
-    for (int x = 0; x < 2; ++x) channel[y][x] = BayerChannelAt(d.format, x, y);
+    for (int x = 0; x < 2; ++x) channel[y][x] = BayerChannel(d.format, x, y);
   }
   for (int y = 0; y < d.height; ++y) {
     std::uint8_t* m = mask.ptr<std::uint8_t>(y);
