@@ -127,6 +127,7 @@ LatticeTable BuildTable(DiagonalContact rule) {
       if (fan_of_root[root] < 0) fan_of_root[root] = fans++;
       table.fan_of[config][s] = static_cast<std::uint8_t>(fan_of_root[root]);
     }
+    ENSEMBLE_CHECK(fans <= 8, "lattice table: ", fans, " cycles at one point");
     table.fan_count[config] = static_cast<std::uint8_t>(fans);
     std::array<int, 8> faces_in_fan{};
     for (auto& offset : table.start_offset[config]) offset.setZero();
@@ -334,18 +335,25 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
   std::vector<std::array<std::uint32_t, 4>> quads;
   std::vector<std::uint8_t> quad_labels;
   std::vector<SpecialQuad> specials;
-  const std::size_t expected = occupied.size() / 4 + 1024;
-  positions.reserve(expected);
-  anchors.reserve(expected);
-  slots.reserve(expected);
-  degree.reserve(expected);
-  quads.reserve(expected);
-  if (with_labels) quad_labels.reserve(expected);
+  // The vertex arrays are grown in steps (their new entries already hold empty slots and no
+  // neighbours) and cut to `vertex_count` at the end.
+  std::size_t vertex_count = 0;
+  const auto make_room = [&](std::size_t more) {
+    if (vertex_count + more <= positions.size()) return;
+    const std::size_t size = std::max(2 * positions.size(), vertex_count + more);
+    positions.resize(size);
+    anchors.resize(size);
+    slots.resize(size, kEmptySlots);
+    degree.resize(size, 0);
+  };
+  make_room(occupied.size() / 4 + 1024);
+  quads.reserve(occupied.size() / 4 + 1024);
+  if (with_labels) quad_labels.reserve(quads.capacity());
   const auto add_vertex = [&](const Eigen::Array4f& at, const Eigen::Array4f& anchor) {
-    positions.push_back(at);
-    anchors.push_back(anchor);
-    slots.push_back(kEmptySlots);
-    degree.push_back(0);
+    make_room(1);
+    positions[vertex_count] = at;
+    anchors[vertex_count] = anchor;
+    ++vertex_count;
   };
   const auto add_neighbour = [&](std::uint32_t a, std::uint32_t b) {
     std::uint8_t& d = degree[a];
@@ -452,29 +460,43 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
           const unsigned config = TwoBits(r00, x) | (TwoBits(r10, x) << 2) |
                                   (TwoBits(r01, x) << 4) | (TwoBits(r11, x) << 6);
           const std::size_t here = static_cast<std::size_t>(y) * lx + x;
-          first[0][here] = static_cast<std::uint32_t>(positions.size());
+          make_room(8);  // at most eight cycles at a point (checked in BuildTable)
+          first[0][here] = static_cast<std::uint32_t>(vertex_count);
           config_of[0][here] = static_cast<std::uint8_t>(config);
           const int fans = table.fan_count[config];
           split_vertices += fans - 1;
-          const Eigen::Array4f at(static_cast<float>(x), static_cast<float>(y),
-                                  static_cast<float>(z), 0.0f);
+          // Written a float at a time: a vector built on the stack and reloaded whole stalls
+          // the store forwarding.
+          const float at[3] = {static_cast<float>(x), static_cast<float>(y), static_cast<float>(z)};
           for (int f = 0; f < fans; ++f) {
-            add_vertex(smooth ? Eigen::Array4f(at + table.start_offset[config][f]) : at, at);
+            const float* offset = table.start_offset[config][f].data();
+            float* position = positions[vertex_count].data();
+            float* anchor = anchors[vertex_count].data();
+            for (int c = 0; c < 3; ++c) {
+              position[c] = smooth ? at[c] + offset[c] : at[c];
+              anchor[c] = at[c];
+            }
+            position[3] = anchor[3] = 0.0f;
+            ++vertex_count;
           }
           // The quads whose largest corner is this point: between voxel 0 of the block and
           // voxels 1, 2, 4.
           const bool occupied0 = (config & 1u) != 0;
           for (int a = 0; a < 3; ++a) {
             if (occupied0 == (((config >> (1 << a)) & 1u) != 0)) continue;
-            std::uint32_t ids[4];
-            std::uint8_t corner_config[4];
-            for (int c = 0; c < 4; ++c) {
+            // (Named values, not an array: an array on the stack, written a value at a time
+            // and copied whole, stalls the store forwarding.)
+            const auto corner = [&](int c, std::uint8_t* cfg) {
               const CornerStep& step = kSteps[a][c];
               const std::size_t at_index = here - static_cast<std::size_t>(step.dy) * lx - step.dx;
-              const std::uint8_t cfg = config_of[step.previous][at_index];
-              corner_config[c] = cfg;
-              ids[c] = first[step.previous][at_index] + table.fan_of[cfg][step.slot];
-            }
+              *cfg = config_of[step.previous][at_index];
+              return first[step.previous][at_index] + table.fan_of[*cfg][step.slot];
+            };
+            std::uint8_t config0, config1, config2, config3;
+            std::uint32_t id0 = corner(0, &config0), id1 = corner(1, &config1);
+            const std::uint32_t id2 = corner(2, &config2);
+            std::uint32_t id3 = corner(3, &config3);
+            const std::uint8_t corner_config[4] = {config0, config1, config2, config3};
             std::uint8_t label = 0;
             if (with_labels) {
               // Voxel 0 of the block is (x − 1, y − 1, z − 1); voxel 1 << a is one step along a.
@@ -498,16 +520,16 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
                 (((table.diagonal_dirs[corner_config[3]] >> u_bit) & 1u) << 2) |
                 (((table.diagonal_dirs[corner_config[0]] >> v_bit) & 1u) << 3);
             if (diagonal == 0) {
-              if (!occupied0) std::swap(ids[1], ids[3]);  // reverse the orientation
-              quads.push_back({ids[0], ids[1], ids[2], ids[3]});
-              add_neighbour(ids[0], ids[1]);
-              add_neighbour(ids[1], ids[2]);
-              add_neighbour(ids[2], ids[3]);
-              add_neighbour(ids[3], ids[0]);
+              if (!occupied0) std::swap(id1, id3);  // reverse the orientation
+              quads.push_back({id0, id1, id2, id3});
+              add_neighbour(id0, id1);
+              add_neighbour(id1, id2);
+              add_neighbour(id2, id3);
+              add_neighbour(id3, id0);
               if (with_labels) quad_labels.push_back(label);
             } else {
               SpecialQuad special;
-              special.corner = {ids[0], ids[1], ids[2], ids[3]};
+              special.corner = {id0, id1, id2, id3};
               special.p = {x, y, z};
               special.axis = static_cast<std::uint8_t>(a);
               special.diagonal_edges = static_cast<std::uint8_t>(diagonal);
@@ -566,7 +588,7 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
       ENSEMBLE_CHECK(n + 1 < keys.size() && keys[n].key == keys[n + 1].key &&
                          (n + 2 >= keys.size() || keys[n + 2].key != keys[n].key),
                      "meshing: a diagonal edge is not shared by exactly two quads");
-      const auto id = static_cast<std::uint32_t>(positions.size());
+      const auto id = static_cast<std::uint32_t>(vertex_count);
       const SpecialQuad& q = specials[keys[n].special];
       const int e = keys[n].edge;
       // The midpoint of corner e and corner e + 1 (both lattice points of this quad).
@@ -604,7 +626,7 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
                           static_cast<float>(q.p[2]), 0.0f);
     centre[u] -= 0.5f;
     centre[v] -= 0.5f;
-    const auto centre_id = static_cast<std::uint32_t>(positions.size());
+    const auto centre_id = static_cast<std::uint32_t>(vertex_count);
     special_centre.push_back(centre_id);
     add_vertex(centre, centre);
     for (int r = 0; r < n; ++r) {
@@ -618,7 +640,10 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
 
   // ---- Constrained smoothing. ----
   const Clock::time_point smooth_start = Clock::now();
-  const std::size_t vertex_count = positions.size();
+  positions.resize(vertex_count);
+  anchors.resize(vertex_count);
+  slots.resize(vertex_count);
+  degree.resize(vertex_count);
   if (options.smoothing_iterations > 0) {
     // Empty slots point at a dummy vertex at the origin.
     const auto dummy = static_cast<std::uint32_t>(vertex_count);

@@ -34,7 +34,6 @@ class Projector {
   static Result<Projector> Create(const Camera& camera) {
     ENSEMBLE_RETURN_IF_ERROR(camera.intrinsics.Validate().WithContext(ToString(camera.id)));
     Projector p;
-    p.intrinsics_ = &camera.intrinsics;
     p.rotation_ = camera.cam_from_world.RotationMatrix();
     p.translation_ = camera.cam_from_world.translation;
     const Intrinsics& k = camera.intrinsics;
@@ -51,40 +50,87 @@ class Projector {
       r2 = std::max(r2, ray->head<2>().squaredNorm() / (ray->z() * ray->z()));
     }
     p.max_r2_ = 1.2 * r2;
+    p.k_ = k.distortion.coeffs;
+    p.rational_ = p.k_[5] != 0 || p.k_[6] != 0 || p.k_[7] != 0;
+    p.fx_ = k.fx;
+    p.fy_ = k.fy;
+    p.cx_ = k.cx;
+    p.cy_ = k.cy;
     return p;
   }
 
-  // The pixel and the camera-frame depth of `p_in_world`; false when it cannot be seen.
+  // The pixel and the camera-frame depth of `p_in_world`; false when it cannot be seen. The
+  // lens model is Distortion::Distort's (OpenCV's), inlined: this runs for every vertex and
+  // camera.
   bool Project(const Eigen::Vector3f& p_in_world, Eigen::Vector2d* pixel, double* z) const {
     const Eigen::Vector3d p = rotation_ * p_in_world.cast<double>() + translation_;
     if (!(p.z() > kNearM)) return false;
-    const Eigen::Vector2d n(p.x() / p.z(), p.y() / p.z());
-    if (n.squaredNorm() > max_r2_) return false;
-    const Eigen::Vector2d d = intrinsics_->distortion.Distort(n);
-    *pixel = Eigen::Vector2d(intrinsics_->fx * d.x() + intrinsics_->cx,
-                             intrinsics_->fy * d.y() + intrinsics_->cy);
+    const double inverse_z = 1.0 / p.z();
+    const double x = p.x() * inverse_z, y = p.y() * inverse_z;
+    const double r2 = x * x + y * y;
+    if (r2 > max_r2_) return false;
+    // k1 k2 p1 p2 k3 k4 k5 k6
+    double radial = 1.0 + r2 * (k_[0] + r2 * (k_[1] + r2 * k_[4]));
+    if (rational_) radial /= 1.0 + r2 * (k_[5] + r2 * (k_[6] + r2 * k_[7]));
+    const double xd = x * radial + 2.0 * k_[2] * x * y + k_[3] * (r2 + 2.0 * x * x);
+    const double yd = y * radial + k_[2] * (r2 + 2.0 * y * y) + 2.0 * k_[3] * x * y;
+    *pixel = Eigen::Vector2d(fx_ * xd + cx_, fy_ * yd + cy_);
     *z = p.z();
     return true;
   }
 
  private:
-  const Intrinsics* intrinsics_ = nullptr;
   Eigen::Matrix3d rotation_;
   Eigen::Vector3d translation_;
   double max_r2_ = 0;
+  std::array<double, 8> k_{};
+  bool rational_ = false;
+  double fx_ = 1, fy_ = 1, cx_ = 0, cy_ = 0;
 };
+
+// Floor, ceiling and rounding of floats well inside the int range, without the libm calls that
+// baseline x86-64 code makes for std::floor and std::ceil.
+inline int FloorToInt(float v) {
+  const int i = static_cast<int>(v);
+  return i - (static_cast<float>(i) > v ? 1 : 0);
+}
+inline int CeilToInt(float v) {
+  const int i = static_cast<int>(v);
+  return i + (static_cast<float>(i) < v ? 1 : 0);
+}
+inline int RoundToInt(float v) {
+  return FloorToInt(v + 0.5f);
+}
 
 struct Projected {
   float x = 0, y = 0;  // depth-map coordinates
   float z = -1;        // camera-frame depth; negative where the vertex does not project
 };
 
+// The faces turned towards a camera centred at `centre`, by their normals (`face_normals`, any
+// length), and the vertices those faces use.
+void FacingFaces(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& face_normals,
+                 const Eigen::Vector3f& centre, std::vector<std::uint8_t>* front_faces,
+                 std::vector<std::uint8_t>* front_vertices) {
+  front_faces->assign(mesh.faces.size(), 0);
+  front_vertices->assign(mesh.vertices_in_world.size(), 0);
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    if (face_normals[f].dot(centre - mesh.vertices_in_world[face[0]]) <= 0) continue;
+    (*front_faces)[f] = 1;
+    for (const std::uint32_t v : face) (*front_vertices)[v] = 1;
+  }
+}
+
+// Projects the vertices (those marked in `wanted`, when given) into depth-map coordinates.
 std::vector<Projected> ProjectVertices(const TriangleMesh& mesh, const Projector& projector,
-                                       int downsample, std::vector<Eigen::Vector2d>* pixels) {
+                                       int downsample, const std::vector<std::uint8_t>* wanted,
+                                       std::vector<Eigen::Vector2d>* pixels) {
   std::vector<Projected> out(mesh.vertices_in_world.size());
   if (pixels != nullptr) pixels->resize(mesh.vertices_in_world.size());
   const double scale = 1.0 / downsample;
   for (std::size_t v = 0; v < out.size(); ++v) {
+    if (wanted != nullptr && (*wanted)[v] == 0) continue;
     Eigen::Vector2d pixel;
     double z;
     if (!projector.Project(mesh.vertices_in_world[v], &pixel, &z)) continue;
@@ -99,9 +145,14 @@ std::vector<Projected> ProjectVertices(const TriangleMesh& mesh, const Projector
 // Fills `map` with the front faces of the mesh (depth interpolated linearly in the image: the
 // triangles span a few pixels). Edges are inclusive with a small margin, so neighbouring
 // triangles overlap by a hair and leave no cracks.
-void Rasterize(const TriangleMesh& mesh, const std::vector<Projected>& projected, DepthMap* map) {
+// `front`, when given, marks the faces turned towards the camera (the others are skipped
+// without a look).
+void Rasterize(const TriangleMesh& mesh, const std::vector<Projected>& projected,
+               const std::vector<std::uint8_t>* front, DepthMap* map) {
   const int width = map->width, height = map->height;
-  for (const auto& f : mesh.faces) {
+  for (std::size_t face = 0; face < mesh.faces.size(); ++face) {
+    if (front != nullptr && (*front)[face] == 0) continue;
+    const auto& f = mesh.faces[face];
     const Projected& a = projected[f[0]];
     const Projected& b = projected[f[1]];
     const Projected& c = projected[f[2]];
@@ -110,12 +161,10 @@ void Rasterize(const TriangleMesh& mesh, const std::vector<Projected>& projected
     // camera has negative signed area here.
     const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
     if (!(area < 0)) continue;
-    const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.x, b.x, c.x}) - 1e-3f)));
-    const int x1 =
-        std::min(width - 1, static_cast<int>(std::floor(std::max({a.x, b.x, c.x}) + 1e-3f)));
-    const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({a.y, b.y, c.y}) - 1e-3f)));
-    const int y1 =
-        std::min(height - 1, static_cast<int>(std::floor(std::max({a.y, b.y, c.y}) + 1e-3f)));
+    const int x0 = std::max(0, CeilToInt(std::min({a.x, b.x, c.x}) - 1e-3f));
+    const int x1 = std::min(width - 1, FloorToInt(std::max({a.x, b.x, c.x}) + 1e-3f));
+    const int y0 = std::max(0, CeilToInt(std::min({a.y, b.y, c.y}) - 1e-3f));
+    const int y1 = std::min(height - 1, FloorToInt(std::max({a.y, b.y, c.y}) + 1e-3f));
     if (x0 > x1 || y0 > y1) continue;
     const float inv_area = 1.0f / area;
     const float margin = 1e-4f * -area;
@@ -209,7 +258,7 @@ Result<DepthMap> RenderDepth(const TriangleMesh& mesh, const Camera& camera, int
   map.width = (camera.intrinsics.width_px + downsample - 1) / downsample;
   map.height = (camera.intrinsics.height_px + downsample - 1) / downsample;
   map.depth_m.assign(static_cast<std::size_t>(map.width) * map.height, kInfinity);
-  Rasterize(mesh, ProjectVertices(mesh, projector, downsample, nullptr), &map);
+  Rasterize(mesh, ProjectVertices(mesh, projector, downsample, nullptr, nullptr), nullptr, &map);
   return map;
 }
 
@@ -289,6 +338,13 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
   const OutputCurve output_curve(output_gamma);
 
   const std::vector<Eigen::Vector3f> normals = VertexNormals(*mesh);
+  std::vector<Eigen::Vector3f> face_normals(mesh->faces.size());
+  for (std::size_t f = 0; f < mesh->faces.size(); ++f) {
+    const auto& face = mesh->faces[f];
+    const Eigen::Vector3f& a = mesh->vertices_in_world[face[0]];
+    face_normals[f] =
+        (mesh->vertices_in_world[face[1]] - a).cross(mesh->vertices_in_world[face[2]] - a);
+  }
   const std::size_t vertex_count = mesh->vertices_in_world.size();
   VertexColorStats stats;
   stats.vertices = static_cast<std::int64_t>(vertex_count);
@@ -303,6 +359,7 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
   std::mutex stats_mutex;
   const float tolerance = static_cast<float>(options.depth_tolerance_m);
   const float gap = static_cast<float>(options.silhouette_gap_m);
+  const auto power = static_cast<float>(options.weight_power);
   const int downsample = options.depth_downsample;
 
   const auto work = [&](int thread) {
@@ -311,6 +368,7 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
     acc.clear_cameras.assign(vertex_count, 0);
     acc.edge_cameras.assign(vertex_count, 0);
     std::vector<Eigen::Vector2d> pixels;
+    std::vector<std::uint8_t> front_faces, front_vertices;
     DepthMap map;
     cv::Mat near_silhouette;
     double depth_s = 0, sample_s = 0;
@@ -318,43 +376,78 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
       const Clock::time_point depth_start = Clock::now();
       const Camera& camera = *cameras[c];
       const Image& image = *rgb8_images[c];
+      // Only faces turned towards the camera can be seen (the mesh is closed), and only their
+      // vertices need projecting.
+      FacingFaces(*mesh, face_normals, camera.CentreInWorld().cast<float>(), &front_faces,
+                  &front_vertices);
       const std::vector<Projected> projected =
-          ProjectVertices(*mesh, projectors[c], downsample, &pixels);
-      map.downsample = downsample;
-      map.width = (camera.intrinsics.width_px + downsample - 1) / downsample;
-      map.height = (camera.intrinsics.height_px + downsample - 1) / downsample;
-      map.depth_m.assign(static_cast<std::size_t>(map.width) * map.height, kInfinity);
-      Rasterize(*mesh, projected, &map);
-      // Silhouettes of the mesh: samples next to one (4-neighbourhood) lying more than the gap
-      // behind them, or showing no mesh; widened to `silhouette_margin_m` at the nearest
-      // vertex's depth.
+          ProjectVertices(*mesh, projectors[c], downsample, &front_vertices, &pixels);
+      // Only the region the mesh projects into (with a margin) is cleared and examined: the
+      // rest of the buffers is never read.
       float nearest_z = std::numeric_limits<float>::max();
+      float x_min = nearest_z, y_min = nearest_z, x_max = -nearest_z, y_max = -nearest_z;
       for (const Projected& q : projected) {
-        if (q.z > 0) nearest_z = std::min(nearest_z, q.z);
+        if (q.z < 0) continue;
+        nearest_z = std::min(nearest_z, q.z);
+        x_min = std::min(x_min, q.x);
+        x_max = std::max(x_max, q.x);
+        y_min = std::min(y_min, q.y);
+        y_max = std::max(y_max, q.y);
       }
-      near_silhouette.create(map.height, map.width, CV_8U);
-      near_silhouette.setTo(0);
-      for (int y = 0; y < map.height; ++y) {
-        for (int x = 0; x < map.width; ++x) {
-          const float d = map.at(x, y);
-          if (d == kInfinity) continue;
-          const float behind = d + gap;
-          if ((x > 0 && map.at(x - 1, y) > behind) ||
-              (x + 1 < map.width && map.at(x + 1, y) > behind) ||
-              (y > 0 && map.at(x, y - 1) > behind) ||
-              (y + 1 < map.height && map.at(x, y + 1) > behind)) {
-            near_silhouette.at<std::uint8_t>(y, x) = 1;
-          }
-        }
+      map.downsample = downsample;
+      const int map_width = (camera.intrinsics.width_px + downsample - 1) / downsample;
+      const int map_height = (camera.intrinsics.height_px + downsample - 1) / downsample;
+      if (map.width != map_width || map.height != map_height) {
+        map.width = map_width;
+        map.height = map_height;
+        map.depth_m.assign(static_cast<std::size_t>(map.width) * map.height, kInfinity);
+        near_silhouette = cv::Mat::zeros(map.height, map.width, CV_8U);
       }
+      if (x_min > x_max) {
+        std::lock_guard<std::mutex> lock(stats_mutex);
+        stats.vertices_per_camera[c] = 0;
+        continue;  // nothing projects into this camera
+      }
+      // The silhouette margin in depth samples, at the nearest vertex's depth.
       const double sample_m =
           downsample * nearest_z / std::min(camera.intrinsics.fx, camera.intrinsics.fy);
       const int radius = std::clamp(
           static_cast<int>(std::ceil(options.silhouette_margin_m / std::max(sample_m, 1e-6))), 1,
           8);
+      const int pad = radius + 3;
+      const int rx0 = std::clamp(FloorToInt(x_min) - pad, 0, map.width - 1);
+      const int rx1 = std::clamp(CeilToInt(x_max) + pad, 0, map.width - 1);
+      const int ry0 = std::clamp(FloorToInt(y_min) - pad, 0, map.height - 1);
+      const int ry1 = std::clamp(CeilToInt(y_max) + pad, 0, map.height - 1);
+      for (int y = ry0; y <= ry1; ++y) {
+        std::fill_n(map.depth_m.begin() + static_cast<std::ptrdiff_t>(y) * map.width + rx0,
+                    rx1 - rx0 + 1, kInfinity);
+      }
+      Rasterize(*mesh, projected, &front_faces, &map);
+      // Silhouettes of the mesh: samples next to one (4-neighbourhood) lying more than the gap
+      // behind them, or showing no mesh (outside the region there is none); widened by the
+      // margin.
+      const cv::Rect region(rx0, ry0, rx1 - rx0 + 1, ry1 - ry0 + 1);
+      cv::Mat silhouette_region = near_silhouette(region);
+      silhouette_region.setTo(0);
+      const auto depth_at = [&](int x, int y) {
+        return x < rx0 || x > rx1 || y < ry0 || y > ry1 ? kInfinity : map.at(x, y);
+      };
+      for (int y = ry0; y <= ry1; ++y) {
+        for (int x = rx0; x <= rx1; ++x) {
+          const float d = map.at(x, y);
+          if (d == kInfinity) continue;
+          const float behind = d + gap;
+          if (depth_at(x - 1, y) > behind || depth_at(x + 1, y) > behind ||
+              depth_at(x, y - 1) > behind || depth_at(x, y + 1) > behind) {
+            near_silhouette.at<std::uint8_t>(y, x) = 1;
+          }
+        }
+      }
       cv::dilate(
-          near_silhouette, near_silhouette,
-          cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)));
+          silhouette_region, silhouette_region,
+          cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)),
+          cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
       const Clock::time_point sample_start = Clock::now();
       depth_s += std::chrono::duration<double>(sample_start - depth_start).count();
 
@@ -380,8 +473,8 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
         const float cos_view = normals[v].dot(to_camera);
         if (!(cos_view >= options.min_view_cos) || cos_view <= 0) continue;
         // Visibility: the depth samples round the projection.
-        const int mx = std::clamp(static_cast<int>(std::floor(q.x)), 0, map.width - 1);
-        const int my = std::clamp(static_cast<int>(std::floor(q.y)), 0, map.height - 1);
+        const int mx = std::clamp(FloorToInt(q.x), 0, map.width - 1);
+        const int my = std::clamp(FloorToInt(q.y), 0, map.height - 1);
         const int mx1 = std::min(mx + 1, map.width - 1), my1 = std::min(my + 1, map.height - 1);
         const float d00 = map.at(mx, my), d10 = map.at(mx1, my), d01 = map.at(mx, my1),
                     d11 = map.at(mx1, my1);
@@ -391,8 +484,8 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
         const float tan_view = std::sqrt(std::max(1.0f - cos_view * cos_view, 0.0f)) / cos_view;
         const float slope = 1.5f * footprint * q.z * std::min(tan_view, 4.0f);
         if (nearest < q.z - tolerance - slope) continue;  // something in front, here or close by
-        const int nx = std::clamp(static_cast<int>(std::lround(q.x)), 0, map.width - 1);
-        const int ny = std::clamp(static_cast<int>(std::lround(q.y)), 0, map.height - 1);
+        const int nx = std::clamp(RoundToInt(q.x), 0, map.width - 1);
+        const int ny = std::clamp(RoundToInt(q.y), 0, map.height - 1);
         if (map.at(nx, ny) == kInfinity) continue;  // the mesh does not cover its own pixel
         // Near a silhouette of the mesh in this view, the pixels may show what lies behind.
         const bool edge = near_silhouette.at<std::uint8_t>(ny, nx) != 0;
@@ -410,7 +503,8 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
                                fx * (pipeline.linear[p01[3 + ch]] - pipeline.linear[p01[ch]]);
           linear[ch] = top + fy * (bottom - top);
         }
-        const float weight = std::pow(cos_view, static_cast<float>(options.weight_power));
+        const float weight =
+            options.weight_power == 2.0 ? cos_view * cos_view : std::pow(cos_view, power);
         float* sum = &acc.sum[8 * v + (edge ? 4 : 0)];
         for (int ch = 0; ch < 3; ++ch) {
           float corrected = linear[0] * pipeline.ccm[0][ch] + linear[1] * pipeline.ccm[1][ch] +

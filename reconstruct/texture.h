@@ -6,17 +6,22 @@
 //      (vertices are projected exactly; the tiny triangles of a voxel mesh are filled as straight
 //      edged in the image). Back faces are culled: the mesh is closed, so the nearest surface
 //      along a line of sight always faces the camera. A vertex is seen when it projects into the
-//      image, no depth sample of the 2 × 2 around its projection lies more than
-//      `depth_tolerance_m` in front of it (an occluder edge passing close by hides it, so an
-//      occluder's colour does not bleed onto what it hides) and the mesh covers its pixel;
-//   2. weight: (n · v)^`weight_power`, n the vertex normal and v the unit direction to the
+//      image, the mesh covers its depth sample, and no depth sample of the 2 × 2 round its
+//      projection lies more than `depth_tolerance_m` in front of it (plus what the surface's own
+//      slope explains: sample size × tan of the view angle). An occluder whose edge passes close
+//      by therefore hides the vertex, and its colour does not bleed onto what it hides;
+//   2. silhouettes: a view in which the vertex lies within `silhouette_margin_m` of a silhouette
+//      of the mesh (a depth jump of more than `silhouette_gap_m`, or the mesh's outline) may show
+//      what lies behind in its pixels (the image's true outline differs from the mesh's by the
+//      mesh's error). Such views are used only for vertices that no camera sees clearly;
+//   3. weight: (n · v)^`weight_power`, n the vertex normal and v the unit direction to the
 //      camera, for cameras with n · v ≥ `min_view_cos` (grazing views are blurred and bleed);
-//   3. colour: the RGB8 image sampled bilinearly at the vertex's exact projection.
+//   4. colour: the RGB8 image sampled bilinearly at the vertex's exact projection.
 // The colours of the cameras that see a vertex are blended by weight. With a colour correction
-// (calib/color.h) each sample is first corrected to the reference camera, exactly as
-// calib::ApplyColorCorrection corrects whole images, and blended in the reference camera's linear
-// response (the correction runs on the few samples a mesh needs, not on every pixel). Vertices no
-// camera sees get `unseen_color` and are counted.
+// (calib/color.h) each sample is first corrected to the reference camera, by the same formula
+// as calib::ApplyColorCorrection (the correction runs on the samples a mesh needs, not on every
+// pixel), and blended in the reference camera's linear response. Vertices no camera sees get
+// `unseen_color` and are counted.
 #pragma once
 
 #include <array>

@@ -145,6 +145,29 @@ void ExpectClosedManifold(const MeshTopology& t, int cavities = 0) {
   EXPECT_EQ(t.unreferenced_vertices, 0);
 }
 
+// Under the sanitizers (about 20× slower) the Chamfer distances take fewer samples and the
+// simulated actor is meshed at 1 cm only.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
+// 100 000 samples per mesh (20 000 under the sanitizers) on both cores: the means to a fraction
+// of a percent.
+ChamferOptions QuickChamfer() {
+  ChamferOptions options;
+  options.samples_per_mesh = kSanitized ? 20000 : 100000;
+  options.threads = 2;
+  return options;
+}
+
 void PrintChamfer(const char* what, const ChamferReport& r, double voxel_m) {
   std::printf(
       "%s: mesh→truth mean %.2f p95 %.2f max %.2f mm; truth→mesh mean %.2f p95 %.2f max "
@@ -181,7 +204,8 @@ TEST(MeshFromOccupancy, SphereIsClosedGenusZeroNearTheSurfaceAndTheVoxelSurface)
   EXPECT_NEAR(t.volume_m3, sphere_volume, shell);
   EXPECT_NEAR(voxel_volume, sphere_volume, 0.01 * sphere_volume);
 
-  const ChamferReport chamfer = ChamferDistance(mesh, SphereSurface(centre, radius)).value();
+  const ChamferReport chamfer =
+      ChamferDistance(mesh, SphereSurface(centre, radius), QuickChamfer()).value();
   PrintChamfer("sphere r 0.2 m at 1 cm", chamfer, voxel);
   {
     const std::vector<Eigen::Vector3f> normals = VertexNormals(mesh);
@@ -220,8 +244,8 @@ TEST(MeshFromOccupancy, SmoothingBringsTheSurfaceCloserThanTheVoxelFaces) {
   const TriangleMesh smooth = MeshFromOccupancy(occupancy, MeshOptions()).value();
   // Unsmoothed, the mesh is the voxel surface: its volume is the voxels' exactly.
   EXPECT_NEAR(MeshVolume(cuberille), occupancy.occupied.size() * std::pow(voxel, 3), 1e-9);
-  const double before = ChamferDistance(cuberille, truth).value().symmetric.mean_m;
-  const double after = ChamferDistance(smooth, truth).value().symmetric.mean_m;
+  const double before = ChamferDistance(cuberille, truth, QuickChamfer()).value().symmetric.mean_m;
+  const double after = ChamferDistance(smooth, truth, QuickChamfer()).value().symmetric.mean_m;
   std::printf("sphere r 0.15 m at 1 cm: Chamfer %.2f mm as voxel faces, %.2f mm smoothed\n",
               1e3 * before, 1e3 * after);
   EXPECT_LT(after, 0.5 * before);
@@ -247,7 +271,8 @@ TEST(MeshFromOccupancy, TorusHasGenusOne) {
   const double torus_volume = 2 * std::numbers::pi * std::numbers::pi * major * minor * minor;
   const double torus_area = 4 * std::numbers::pi * std::numbers::pi * major * minor;
   EXPECT_NEAR(t.volume_m3, torus_volume, torus_area * 0.25 * voxel);
-  const ChamferReport chamfer = ChamferDistance(mesh, TorusSurface(centre, major, minor)).value();
+  const ChamferReport chamfer =
+      ChamferDistance(mesh, TorusSurface(centre, major, minor), QuickChamfer()).value();
   PrintChamfer("torus at 1 cm", chamfer, voxel);
   EXPECT_LT(chamfer.symmetric.mean_m, 0.2 * voxel);
   EXPECT_LT(chamfer.symmetric.p95_m, 0.5 * voxel);
@@ -270,7 +295,7 @@ TEST(MeshFromOccupancy, BoxKeepsItsFacesAndVolume) {
   const Eigen::Vector3d size = hi - lo;
   const double area = 2 * (size.x() * size.y() + size.y() * size.z() + size.z() * size.x());
   EXPECT_NEAR(t.volume_m3, size.prod(), area * 0.5 * voxel);
-  const ChamferReport chamfer = ChamferDistance(mesh, BoxSurface(lo, hi)).value();
+  const ChamferReport chamfer = ChamferDistance(mesh, BoxSurface(lo, hi), QuickChamfer()).value();
   PrintChamfer("box at 1 cm", chamfer, voxel);
   // Corners and edges are rounded by the smoothing, the faces stay within half a voxel.
   EXPECT_LT(chamfer.symmetric.mean_m, 0.3 * voxel);
@@ -538,6 +563,7 @@ class SimActor : public ::testing::TestWithParam<double> {};
 
 TEST_P(SimActor, TruthOccupancyMeshesClosedAndNearTheTruthMesh) {
   const double voxel = GetParam();
+  if (kSanitized && voxel < 0.0075) GTEST_SKIP() << "5 mm is measured without the sanitizers";
   const sim::Scenario& scenario = *sim::FindScenario("handshake");
   sim::TakePlan plan;
   plan.actors = {0, 1};
@@ -547,7 +573,7 @@ TEST_P(SimActor, TruthOccupancyMeshesClosedAndNearTheTruthMesh) {
       sim::ComputeOccupancy(scene.primitives, 0, sim::StudioGrid(voxel));
   MeshStats stats;
   TriangleMesh mesh = MeshFromOccupancy(occupancy, MeshOptions(), &stats).value();
-  for (int repeat = 0; repeat < 4; ++repeat) {
+  for (int repeat = 0; repeat < (kSanitized ? 0 : 4); ++repeat) {
     MeshStats again;
     (void)MeshFromOccupancy(occupancy, MeshOptions(), &again).value();
     if (again.total_s < stats.total_s) stats = again;
@@ -574,14 +600,12 @@ TEST_P(SimActor, TruthOccupancyMeshesClosedAndNearTheTruthMesh) {
   const TriangleMesh truth = sim::ActorMesh(scene.actors[0]);
   TriangleMesh fine;
   for (const sim::Primitive& part : scene.actors[0].parts) fine.Append(sim::Tessellate(part, 64));
-  ChamferOptions options;
-  options.threads = 2;
+  const ChamferOptions options = QuickChamfer();
   const ChamferReport chamfer = ChamferDistance(mesh, fine, options).value();
   const ChamferReport against_truth_file = ChamferDistance(mesh, truth, options).value();
   const TriangleLocator locator = TriangleLocator::Create(mesh).value();
-  std::mt19937_64 random(3);
   std::vector<double> outer;
-  for (const Eigen::Vector3f& v : truth.vertices_in_world) {
+  for (const Eigen::Vector3f& v : fine.vertices_in_world) {
     bool buried = false;
     for (const sim::Primitive& part : scene.actors[0].parts) {
       // Inside another part by more than a hair: not on the outer surface.
@@ -617,8 +641,8 @@ TEST_P(SimActor, TruthOccupancyMeshesClosedAndNearTheTruthMesh) {
   EXPECT_LT(chamfer.a_to_b.mean_m, 0.2 * voxel);
   EXPECT_LT(chamfer.a_to_b.p95_m, 0.5 * voxel);
   // The body's outer surface is covered, except parts thinner than a voxel.
-  EXPECT_LT(outer_mean, 0.5 * voxel);
-  EXPECT_LT(outer_p95, 1.5 * voxel);
+  EXPECT_LT(outer_mean, 0.25 * voxel);
+  EXPECT_LT(outer_p95, 0.6 * voxel);
 }
 
 INSTANTIATE_TEST_SUITE_P(Voxels, SimActor, ::testing::Values(0.01, 0.005),

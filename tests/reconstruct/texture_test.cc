@@ -113,11 +113,35 @@ const Studio& TheStudio() {
         for (int c = 0; c < 3; ++c) ccm(r, c) = correction.ccm.at<double>(r, c);
       }
       const Eigen::Matrix3d inverse_ccm = ccm.inverse();
+      // Rays through the exact lens model on a grid every 8 pixels, interpolated between (the
+      // lens is smooth: a ten-thousandth of a pixel off), and the flat colours skewed once.
+      constexpr int kStep = 8;
+      const int gw = image.width_px() / kStep + 2, gh = image.height_px() / kStep + 2;
+      std::vector<Eigen::Vector3d> grid_rays(static_cast<std::size_t>(gw) * gh);
+      for (int gy = 0; gy < gh; ++gy) {
+        for (int gx = 0; gx < gw; ++gx) {
+          grid_rays[gy * gw + gx] =
+              camera.WorldRayFromPixel(Eigen::Vector2d(gx * kStep, gy * kStep))
+                  .value()
+                  .direction_in_world;
+        }
+      }
+      const Eigen::Vector3d origin = camera.CentreInWorld();
+      const std::array<double, 3> skewed_backdrop = Skew(correction, inverse_ccm, kBackdrop);
+      const std::array<double, 3> skewed_red = Skew(correction, inverse_ccm, kRed);
       for (int y = 0; y < image.height_px(); ++y) {
         for (int x = 0; x < image.width_px(); ++x) {
-          const Result<Ray3d> ray = camera.WorldRayFromPixel(Eigen::Vector2d(x, y));
-          const std::array<double, 3> rgb = ray.ok() ? TrueColor(*ray) : kBackdrop;
-          const std::array<double, 3> cam = Skew(correction, inverse_ccm, rgb);
+          const int gx = x / kStep, gy = y / kStep;
+          const double fx = double(x % kStep) / kStep, fy = double(y % kStep) / kStep;
+          const Eigen::Vector3d direction =
+              ((1 - fy) * ((1 - fx) * grid_rays[gy * gw + gx] + fx * grid_rays[gy * gw + gx + 1]) +
+               fy * ((1 - fx) * grid_rays[(gy + 1) * gw + gx] +
+                     fx * grid_rays[(gy + 1) * gw + gx + 1]))
+                  .normalized();
+          const std::array<double, 3> rgb = TrueColor(Ray3d{origin, direction});
+          const std::array<double, 3> cam = rgb == kBackdrop ? skewed_backdrop
+                                            : rgb == kRed    ? skewed_red
+                                                             : Skew(correction, inverse_ccm, rgb);
           for (int ch = 0; ch < 3; ++ch) {
             image.row(y)[3 * x + ch] = static_cast<std::uint8_t>(std::lround(rgb[ch]));
             skewed.row(y)[3 * x + ch] = static_cast<std::uint8_t>(std::lround(cam[ch]));
