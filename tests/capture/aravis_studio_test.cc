@@ -76,9 +76,10 @@ class AravisStudio : public ::testing::Test {
       settings_.push_back(settings);
     }
   }
-  std::unique_ptr<CapturePipeline> MakePipeline(TriggerMode trigger) {
+  std::unique_ptr<CapturePipeline> MakePipeline(TriggerMode trigger, double fps = 25) {
     PipelineOptions options;
     options.studio.trigger = trigger;
+    options.studio.fps = fps;
     // Tests run in parallel on two cores: a set may wait 250 ms for its last frame (latency is
     // measured in bench/).
     options.studio.assembly_deadline_ms = 250;
@@ -89,14 +90,14 @@ class AravisStudio : public ::testing::Test {
     return pipeline.ok() ? std::move(*pipeline) : nullptr;
   }
 
-  // `count` BayerGR8 pattern fakes at 127.0.0.first.., free-running at 25 Hz for `seconds`,
+  // `count` BayerGR8 pattern fakes at 127.0.0.first.., free-running at `fps` for `seconds`,
   // recorded and checked against what they sent.
-  void RunPatternStudioAndCheckIt(int first, int count, int width_px, int height_px,
+  void RunPatternStudioAndCheckIt(int first, int count, int width_px, int height_px, double fps,
                                   double seconds);
 
   // What the take holds against what the fakes sent. Every recorded frame must be exactly what
-  // its camera sent, recorded under the frame index of its own trigger (every frame's 40 ms slot
-  // of the wall clock, filled in by the fake, minus its frame index is one constant), and
+  // its camera sent, recorded under the frame index of its own trigger (every frame's period-long
+  // slot of the wall clock, filled in by the fake, minus its frame index is one constant), and
   // nothing a camera sent may be missing: between two recorded frames of a camera, its counter
   // advances by one. A gap in the frame indices is then a trigger the camera produced no frame
   // for (Aravis' fake now and then sends a frame 100 ms late: its poll timeout wraps when its
@@ -178,7 +179,7 @@ class AravisStudio : public ::testing::Test {
 // silently: a frame a camera sent that the take lacks (`lost`, late or not) was dropped by the
 // assembler as not of its set, and counted. A fake's frame stamped over half a period late (its
 // thread stalled: it keeps the host clock, not a sensor's) is dropped so: rare, or the test fails.
-void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double seconds,
+void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double fps, double seconds,
                                           const std::set<std::int64_t>& skipped,
                                           std::int64_t late_frames_of_fakes, std::int64_t lost) {
   EXPECT_EQ(report.assembly.incomplete_sets, static_cast<std::int64_t>(skipped.size()));
@@ -192,7 +193,7 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double s
   // rest of the time every trigger is a set.
   EXPECT_EQ(report.frame_sets_recorded,
             report.assembly.complete_sets + report.assembly.incomplete_sets);
-  EXPECT_GE(report.frame_sets_recorded, static_cast<std::int64_t>(25 * seconds) - 25);
+  EXPECT_GE(report.frame_sets_recorded, static_cast<std::int64_t>(fps * (seconds - 1)));
   std::printf(
       "%lld frame sets complete, %zu incomplete where a fake produced no frame; %lld frames "
       "dropped as not of their set (%lld sent 100 ms late)\n",
@@ -207,30 +208,33 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double s
 }
 
 void AravisStudio::RunPatternStudioAndCheckIt(int first, int count, int width_px, int height_px,
-                                              double seconds) {
+                                              double fps, double seconds) {
   ASSERT_NO_FATAL_FAILURE(StartPatternFakes(first, count));
   CameraSettings settings;
   settings.width_px = width_px;
   settings.height_px = height_px;
   settings.pixel_format = PixelFormat::kBayerGR8;
+  settings.fps = fps;
   ASSERT_NO_FATAL_FAILURE(OpenCameras(first, count, settings));
-  auto pipeline = MakePipeline(TriggerMode::kFreeRun);
+  auto pipeline = MakePipeline(TriggerMode::kFreeRun, fps);
   ASSERT_TRUE(pipeline);
   ASSERT_TRUE(pipeline->Start().ok());
   std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
   auto report = pipeline->Stop();
   ASSERT_TRUE(report.ok()) << report.status().ToString();
   const auto skipped = ExpectTakeHoldsEverythingTheFakesSent(count);
-  ExpectEverySetCompleteAndNothingLost(*report, seconds, skipped, late_frames_of_fakes_,
+  ExpectEverySetCompleteAndNothingLost(*report, fps, seconds, skipped, late_frames_of_fakes_,
                                        frames_lost_);
 }
 
 TEST_F(AravisStudio, SixteenCamerasVgaEverySetCompleteAndRecordedBitExactly) {
-  RunPatternStudioAndCheckIt(2, 16, 640, 480, Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30));
+  RunPatternStudioAndCheckIt(2, 16, 640, 480, 25, Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30));
 }
 
+// At 10 Hz (77 MB/s): buffered writes to this machine's disk run at 130-210 MB/s, short of the
+// 192 MB/s of 25 Hz, which the recorder's throughput is measured against in bench/capture.
 TEST_F(AravisStudio, FourCamerasUxgaBayerEverySetCompleteAndRecordedBitExactly) {
-  RunPatternStudioAndCheckIt(20, 4, 1600, 1200, Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30));
+  RunPatternStudioAndCheckIt(20, 4, 1600, 1200, 10, Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30));
 }
 
 TEST_F(AravisStudio, LostPacketsMakeIncompleteSetsAndNeverEnterACompleteOne) {

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -53,7 +54,11 @@ void FillCallback(ArvBuffer* buffer, void* user, guint32, guint32, ArvPixelForma
   size = arv_fake_camera_get_payload(static_cast<ArvFakeCamera*>(state->camera));
   PatternHeader header;
   header.counter = state->counter.fetch_add(1);
-  header.slot = static_cast<std::uint64_t>(g_get_real_time() / 40'000);
+  // The fake's frame times lie on a grid of its period: the slot is the frame's place on it.
+  guint32 period_us = 40'000;
+  arv_fake_camera_read_register(static_cast<ArvFakeCamera*>(state->camera),
+                                ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US, &period_us);
+  header.slot = static_cast<std::uint64_t>(g_get_real_time() / std::max<guint32>(period_us, 1));
   FillPattern(data, size, state->seed, header);
 }
 

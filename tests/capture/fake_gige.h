@@ -43,8 +43,8 @@ class ReceiveBufferLimit {
 };
 
 // The pixels a pattern fake camera sends: every frame starts with its own 64-bit counter, then
-// its 40 ms slot of the wall clock (when it was filled), then bytes that depend on the camera's
-// seed, the counter and the position. A frame's bytes can thus be checked without a copy.
+// its slot of the wall clock in frame periods (when it was filled), then bytes that depend on the
+// camera's seed, the counter and the position. A frame's bytes can thus be checked without a copy.
 struct PatternHeader {
   std::uint64_t counter = 0;
   std::uint64_t slot = 0;
