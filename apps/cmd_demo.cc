@@ -373,11 +373,9 @@ Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const Studio
     return Internal("the reconstruction of " + source_take + " misses the truth");
   }
   // Fewer than 8 views leave a hull far larger than the body: only a full studio is held to it.
-  // Issue 6 asks for 0.9; the 16-camera studio measures 0.899 (tests/reconstruct/pipeline_test),
-  // so the demo holds it to what is measured and reports the figure.
-  if (config.cameras.size() >= 8 && truth.worst_hull_iou < 0.89) {
+  if (config.cameras.size() >= 8 && truth.worst_hull_iou < 0.9) {
     return Internal("the hull of " + source_take + " has IoU " +
-                    std::to_string(truth.worst_hull_iou) + " against the truth (< 0.89)");
+                    std::to_string(truth.worst_hull_iou) + " against the truth (< 0.9)");
   }
 
   recon.write_silhouettes = false;

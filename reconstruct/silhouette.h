@@ -86,10 +86,13 @@ struct SilhouetteOptions {
   // Shadow and highlight suppression: with the background's chromaticity, a pixel with a
   // brightness from shadow_min_brightness to highlight_max_brightness times the background's
   // (in the camera's 8-bit values) is a shadow or highlight, i.e. background. Darker or brighter
-  // pixels are foreground. 1 and 1 turn the suppression off. The defaults accept soft shadows
-  // (down to 80 % of the background's value, about 60 % of its light for a gamma 2.2 sensor)
-  // and keep dark near-grey clothing in front of a grey floor in the foreground.
-  double shadow_min_brightness = 0.8;
+  // pixels are foreground. 1 and 1 turn the suppression off. The default accepts the soft
+  // shadows of a diffusely lit studio (down to 90 % of the background's value, about 80 % of its
+  // light for a gamma 2.2 sensor) and keeps skin and light-grey clothing in front of a grey
+  // backdrop in the foreground: at 0.8 they pass as shadows, and the holes they leave cost the
+  // simulated studio's hull 1 % IoU (0.899 instead of 0.909). A studio with harder floor
+  // shadows lowers it; the hull then keeps such a shadow as a layer on the floor.
+  double shadow_min_brightness = 0.9;
   double highlight_max_brightness = 1.15;
   // Floor of the learned per-pixel noise σ, in 8-bit values (a pixel that never changed in the
   // clip still has quantization noise).

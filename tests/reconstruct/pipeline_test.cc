@@ -94,11 +94,11 @@ TEST_F(SimulatedStudio, ReconstructsTheTakeCloseToTheTruth) {
         static_cast<long long>(f.frame), f.silhouette_missed, f.silhouette_extra,
         *std::min_element(f.silhouette_iou.begin(), f.silhouette_iou.end()), f.hull_iou,
         f.true_voxels_kept, 1e3 * f.chamfer_m, 1e3 * f.truth_to_mesh_m, 1e3 * f.hausdorff_m);
-    // Issue 6 asks for 0.9; these frames (both actors standing, arms down, at 1 cm) measure
-    // 0.899 with 97.1 % of the true voxels kept (0.911 / 99.3 % from the true silhouettes of
-    // frame 150, tests/reconstruct/visual_hull_test.cc): the bounds hold what is measured.
-    EXPECT_GE(f.hull_iou, 0.89) << "frame " << f.frame;
-    EXPECT_GE(f.true_voxels_kept, 0.96) << "frame " << f.frame;
+    // These frames (both actors standing, arms down, at 1 cm) measure 0.909 with 98.3 % of the
+    // true voxels kept (0.911 / 99.3 % from the true silhouettes of frame 150,
+    // tests/reconstruct/visual_hull_test.cc).
+    EXPECT_GE(f.hull_iou, 0.9) << "frame " << f.frame;
+    EXPECT_GE(f.true_voxels_kept, 0.97) << "frame " << f.frame;
     EXPECT_TRUE(f.mesh_watertight && f.mesh_manifold) << "frame " << f.frame;
     // From the mesh to the true surface: the hull's excess (concavities no silhouette reveals).
     // The other direction is reported, not bounded: the true meshes are the body parts' closed

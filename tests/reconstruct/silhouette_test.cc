@@ -261,7 +261,7 @@ TEST(Silhouette, ShadowsAndHighlightsAreBackgroundOtherColoursAreNot) {
     };
   };
   const std::int64_t area = patch.area();
-  EXPECT_EQ(with_patch(scale(0.9)), 0);                // a shadow
+  EXPECT_EQ(with_patch(scale(0.93)), 0);               // a soft shadow
   EXPECT_EQ(with_patch(scale(1.1)), 0);                // a highlight
   EXPECT_GE(with_patch(scale(0.6)), area * 99 / 100);  // too dark for a shadow: an object
   EXPECT_GE(with_patch(scale(1.3)), area * 99 / 100);  // too bright for a highlight
@@ -277,7 +277,7 @@ TEST(Silhouette, ShadowsAndHighlightsAreBackgroundOtherColoursAreNot) {
   options.highlight_max_brightness = 1;
   const BackgroundModel plain = BackgroundModel::Learn(clip, options).value();
   Image shadowed = base;
-  shadowed.AsMat()(patch) *= 0.9;
+  shadowed.AsMat()(patch) *= 0.93;
   EXPECT_GE(plain.Extract(shadowed).value().CountForeground(), area * 99 / 100);
 }
 
