@@ -45,6 +45,7 @@ add_subdirectory(capture)
 add_subdirectory(simulators)
 add_subdirectory(calib)
 add_subdirectory(reconstruct)
+add_subdirectory(edit)
 add_subdirectory(apps)
 
 if(ENSEMBLE_BUILD_TESTS)

@@ -1,5 +1,6 @@
 add_subdirectory(calib)
 add_subdirectory(core)
+add_subdirectory(edit)
 add_subdirectory(integration)
 add_subdirectory(reconstruct)
 add_subdirectory(simulators)
@@ -13,6 +14,7 @@ if(CLANG_FORMAT)
        ${ENSEMBLE_ROOT}/sync/*.h ${ENSEMBLE_ROOT}/sync/*.cc ${ENSEMBLE_ROOT}/capture/*.h
        ${ENSEMBLE_ROOT}/capture/*.cc ${ENSEMBLE_ROOT}/calib/*.h ${ENSEMBLE_ROOT}/calib/*.cc
        ${ENSEMBLE_ROOT}/reconstruct/*.h ${ENSEMBLE_ROOT}/reconstruct/*.cc
+       ${ENSEMBLE_ROOT}/edit/*.h ${ENSEMBLE_ROOT}/edit/*.cc
        ${ENSEMBLE_ROOT}/tests/*.h ${ENSEMBLE_ROOT}/tests/*.cc ${ENSEMBLE_ROOT}/bench/*.h
        ${ENSEMBLE_ROOT}/bench/*.cc)
   add_test(NAME clang_format COMMAND ${CLANG_FORMAT} --dry-run --Werror ${ENSEMBLE_SOURCES})

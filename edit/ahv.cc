@@ -1,0 +1,205 @@
+#include "edit/ahv.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+
+#include "edit/grid.h"
+
+namespace ensemble::edit {
+
+Status InterestVolume::Validate() const {
+  if (box_in_world && (box_in_world->isEmpty() || !box_in_world->min().allFinite() ||
+                       !box_in_world->max().allFinite())) {
+    return InvalidArgument("the interest volume's box is empty or not finite");
+  }
+  return Status::Ok();
+}
+
+Status GazeCone::Validate() const {
+  if (!apex_in_world.allFinite()) return InvalidArgument("the gazing cone's apex is not finite");
+  if (!axis_in_world.allFinite() || axis_in_world.norm() < 1e-9) {
+    return InvalidArgument("the gazing cone's axis is zero or not finite");
+  }
+  if (!(aperture_deg > 0 && aperture_deg < 180)) {
+    return InvalidArgument("the gazing cone's aperture must be in (0, 180) degrees, got " +
+                           std::to_string(aperture_deg));
+  }
+  if (!(height_m > 0)) return InvalidArgument("the gazing cone's height must be positive");
+  return Status::Ok();
+}
+
+Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCone& cone) {
+  ENSEMBLE_RETURN_IF_ERROR(grid.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(cone.Validate());
+  const Eigen::Vector3d axis = cone.axis_in_world.normalized();
+  const double cos_half = std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180.0);
+  const double tan_half = std::tan(0.5 * cone.aperture_deg * std::numbers::pi / 180.0);
+  // The cone's bounding box: the apex and the disc at its base.
+  const Eigen::Vector3d base = cone.apex_in_world + cone.height_m * axis;
+  const double base_radius = cone.height_m * tan_half;
+  Eigen::AlignedBox3d box(cone.apex_in_world);
+  for (int d = 0; d < 3; ++d) {
+    const double reach = base_radius * std::sqrt(std::max(0.0, 1.0 - axis[d] * axis[d]));
+    Eigen::Vector3d lo = base, hi = base;
+    lo[d] -= reach;
+    hi[d] += reach;
+    box.extend(lo);
+    box.extend(hi);
+  }
+  const VoxelRange range = VoxelRangeOf(grid, box);
+  OccupancyGrid out;
+  out.grid = grid;
+  for (int k = range.lo[2]; k <= range.hi[2]; ++k) {
+    for (int j = range.lo[1]; j <= range.hi[1]; ++j) {
+      for (int i = range.lo[0]; i <= range.hi[0]; ++i) {
+        const Eigen::Vector3d d = grid.Centre(i, j, k) - cone.apex_in_world;
+        const double along = d.dot(axis);
+        if (along < 0 || along > cone.height_m) continue;
+        if (along >= cos_half * d.norm()) out.occupied.push_back(grid.Linear(i, j, k));
+      }
+    }
+  }
+  return out;  // built in linear order: sorted
+}
+
+Eigen::Vector3d FloorTransform::Apply(const Eigen::Vector3d& p) const {
+  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
+  const Eigen::Vector2d d = p.head<2>() - pivot_on_floor;
+  return {pivot_on_floor.x() + c * d.x() - s * d.y() + translation_m.x(),
+          pivot_on_floor.y() + s * d.x() + c * d.y() + translation_m.y(), p.z()};
+}
+
+Result<ActionHistoryVolume> ActionHistoryVolume::Build(std::span<const OccupancyGrid> frames,
+                                                       const InterestVolume& interest) {
+  if (frames.empty()) return InvalidArgument("an action history volume needs at least one frame");
+  ENSEMBLE_RETURN_IF_ERROR(interest.Validate());
+  const VoxelGridSpec& grid = frames.front().grid;
+  ENSEMBLE_RETURN_IF_ERROR(grid.Validate());
+  // (voxel, frame) of every kept voxel of every frame; sorted, they give each voxel's frames in
+  // order.
+  std::vector<std::pair<std::int64_t, int>> samples;
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const OccupancyGrid& occ = frames[f];
+    if (!SameGrid(occ.grid, grid)) {
+      return InvalidArgument("frame " + std::to_string(f) +
+                             " of the segment is on another voxel grid than its first frame");
+    }
+    if (!interest.part_labels.empty() && occ.labels.size() != occ.occupied.size()) {
+      return InvalidArgument("frame " + std::to_string(f) +
+                             " has no part labels, so a part's interest volume cannot be cut");
+    }
+    for (std::size_t n = 0; n < occ.occupied.size(); ++n) {
+      if (!interest.part_labels.empty() && !interest.part_labels.contains(occ.labels[n])) continue;
+      if (interest.box_in_world) {
+        const auto [i, j, k] = grid.Unlinear(occ.occupied[n]);
+        if (!interest.box_in_world->contains(grid.Centre(i, j, k))) continue;
+      }
+      samples.emplace_back(occ.occupied[n], static_cast<int>(f));
+    }
+  }
+  std::sort(samples.begin(), samples.end());
+  samples.erase(std::unique(samples.begin(), samples.end()), samples.end());
+
+  ActionHistoryVolume ahv;
+  ahv.grid_ = grid;
+  ahv.duration_frames_ = static_cast<int>(frames.size());
+  for (std::size_t n = 0; n < samples.size(); ++n) {
+    const auto [voxel, frame] = samples[n];
+    const bool new_voxel = ahv.voxels_.empty() || ahv.voxels_.back() != voxel;
+    if (new_voxel) {
+      if (!ahv.voxels_.empty())
+        ahv.offsets_.push_back(static_cast<std::uint32_t>(ahv.intervals_.size()));
+      ahv.voxels_.push_back(voxel);
+    }
+    if (!new_voxel && ahv.intervals_.back().end == frame) {
+      ahv.intervals_.back().end = frame + 1;
+    } else {
+      ahv.intervals_.push_back({frame, frame + 1});
+    }
+  }
+  if (!ahv.voxels_.empty())
+    ahv.offsets_.push_back(static_cast<std::uint32_t>(ahv.intervals_.size()));
+  ahv.ComputeRoot();
+  return ahv;
+}
+
+std::int64_t ActionHistoryVolume::Find(std::int64_t linear) const {
+  const auto it = std::lower_bound(voxels_.begin(), voxels_.end(), linear);
+  return it != voxels_.end() && *it == linear ? it - voxels_.begin() : -1;
+}
+
+OccupancyGrid ActionHistoryVolume::Aev() const {
+  OccupancyGrid out;
+  out.grid = grid_;
+  out.occupied = voxels_;
+  return out;
+}
+
+OccupancyGrid ActionHistoryVolume::OccupiedAt(int frame) const {
+  OccupancyGrid out;
+  out.grid = grid_;
+  for (std::size_t v = 0; v < voxels_.size(); ++v) {
+    for (const FrameInterval& in : Intervals(v)) {
+      if (in.start <= frame && frame < in.end) {
+        out.occupied.push_back(voxels_[v]);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+void ActionHistoryVolume::ComputeRoot() {
+  root_in_world_.setZero();
+  if (voxels_.empty()) return;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (std::int64_t v : voxels_) {
+    const auto [i, j, k] = grid_.Unlinear(v);
+    sum += grid_.Centre(i, j, k);
+  }
+  root_in_world_ = sum / static_cast<double>(voxels_.size());
+}
+
+ActionHistoryVolume ActionHistoryVolume::Transformed(const FloorTransform& transform,
+                                                     std::int64_t* dropped_voxels) const {
+  std::vector<std::pair<std::int64_t, FrameInterval>> moved;
+  moved.reserve(intervals_.size());
+  std::int64_t dropped = 0;
+  for (std::size_t v = 0; v < voxels_.size(); ++v) {
+    const auto [i, j, k] = grid_.Unlinear(voxels_[v]);
+    const std::optional<std::int64_t> to = VoxelOf(grid_, transform.Apply(grid_.Centre(i, j, k)));
+    if (!to) {
+      ++dropped;
+      continue;
+    }
+    for (const FrameInterval& in : Intervals(v)) moved.emplace_back(*to, in);
+  }
+  std::sort(moved.begin(), moved.end(), [](const auto& a, const auto& b) {
+    return a.first != b.first ? a.first < b.first : a.second.start < b.second.start;
+  });
+  ActionHistoryVolume out;
+  out.grid_ = grid_;
+  out.duration_frames_ = duration_frames_;
+  for (const auto& [voxel, in] : moved) {
+    const bool new_voxel = out.voxels_.empty() || out.voxels_.back() != voxel;
+    if (new_voxel) {
+      if (!out.voxels_.empty())
+        out.offsets_.push_back(static_cast<std::uint32_t>(out.intervals_.size()));
+      out.voxels_.push_back(voxel);
+      out.intervals_.push_back(in);
+    } else if (in.start <= out.intervals_.back().end) {  // overlapping or touching: merged
+      out.intervals_.back().end = std::max(out.intervals_.back().end, in.end);
+    } else {
+      out.intervals_.push_back(in);
+    }
+  }
+  if (!out.voxels_.empty())
+    out.offsets_.push_back(static_cast<std::uint32_t>(out.intervals_.size()));
+  out.ComputeRoot();
+  if (dropped_voxels) *dropped_voxels = dropped;
+  return out;
+}
+
+}  // namespace ensemble::edit

@@ -1,0 +1,91 @@
+// The multi-party interaction dictionary (the paper's Table 1, Eq. 2–11): the spatiotemporal
+// constraints a pair of Action History Volumes (A, B) must satisfy to be an interaction of a type.
+//
+// An AHV's surface has three regions: − where the action starts (voxels occupied from the
+// segment's first frame), + where it ends (occupied up to its last), 0 the rest. A type pairs a
+// region of A's with one of B's:
+//
+//   +&−     push / pull            Eq. 3: at shared voxels A lasts to T_end, B was there at T_start
+//   0&0(a)  contact throughout     Eq. 4: the interest volumes touch at every frame
+//   0&0(b)  contact at some moment Eq. 5: they touch at some frame
+//   0&0(c)  no contact, A after B  Eq. 6: at shared voxels A arrives after B left; or, augmented
+//                                  (Eq. 11): no shared voxel is held by both at the same time
+//   +&+     attack / guard         Eq. 7: at shared voxels both last to T_end
+//   −&−     after attack / guard   Eq. 8: at shared voxels both were there at T_start
+//   +&0     punch                  Eq. 9: at shared voxels A lasts to T_end
+//   −&0     after punch            Eq. 10: at shared voxels A was there at T_start
+//
+// and every type asks the two AHVs to touch (Eq. 2). "Shared voxels" are pairs (a, b) of A's and
+// B's voxels within `contact_voxels` of each other (Chebyshev distance; 0: the same voxel), and
+// "= T_start" / "= T_end" hold within `same_time_frames`. A voxel's start is its first interval's
+// start and its end its last interval's end (the paper's directional types are for simple AHVs,
+// one interval per voxel; 0&0 types use every interval).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/status.h"
+#include "edit/ahv.h"
+
+namespace ensemble::edit {
+
+enum class InteractionType {
+  kPushPull,             // "+&-"
+  kContactThroughout,    // "0&0a"
+  kContactAtSomeMoment,  // "0&0b"
+  kNoContactAfter,       // "0&0c"
+  kAttackGuard,          // "+&+"
+  kAfterAttackGuard,     // "-&-"
+  kPunch,                // "+&0"
+  kAfterPunch,           // "-&0"
+};
+inline constexpr InteractionType kAllInteractionTypes[] = {InteractionType::kPushPull,
+                                                           InteractionType::kContactThroughout,
+                                                           InteractionType::kContactAtSomeMoment,
+                                                           InteractionType::kNoContactAfter,
+                                                           InteractionType::kAttackGuard,
+                                                           InteractionType::kAfterAttackGuard,
+                                                           InteractionType::kPunch,
+                                                           InteractionType::kAfterPunch};
+
+std::string_view InteractionTypeName(InteractionType type);  // "+&-", "0&0a", ...
+// Accepts the names above, and "push", "contact", "touch", "dodge", "attack_guard",
+// "after_attack_guard", "punch", "after_punch"; the error lists them.
+Result<InteractionType> InteractionTypeFromName(std::string_view name);
+
+struct InteractionTolerances {
+  int same_time_frames = 1;  // |t − T_start| or |t − T_end| up to this is "at T_start / T_end"
+  int contact_voxels = 1;    // voxels this close (Chebyshev) touch
+  // 0&0(c) as augmented by Eq. 11: no shared voxel held by both at once, whichever comes first
+  // (for AHVs of several intervals per voxel, as gaze cones are). False: Eq. 6, A after B.
+  bool augmented_no_contact = false;
+
+  Status Validate() const;
+};
+
+struct InteractionCheck {
+  bool satisfied = false;
+  // Empty when satisfied; else the first constraint that failed, with its equation and a case,
+  // e.g. "Eq. 7 (+&+): B leaves voxel (12, 30, 88) at frame 20 of 25, before the end".
+  std::string violation;
+  std::int64_t contact_pairs = 0;      // (a, b) voxel pairs that touch in space
+  std::int64_t frames_in_contact = 0;  // frames at which some touching pair is held by both
+};
+
+// Whether A and B (same grid, same τ) form an interaction of `type`. Fails (a Status) only on
+// input that cannot be compared: other grids, other durations, bad tolerances. An empty AHV
+// touches nothing: the check is then unsatisfied by Eq. 2.
+Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHistoryVolume& a,
+                                          const ActionHistoryVolume& b,
+                                          const InteractionTolerances& tolerances = {});
+
+// Fidelity (Section 4.1.3.1, Eq. 25): bodies that must not touch never hold voxels within
+// `tolerances.contact_voxels` of each other at the same frame (Eq. 11 on the pair).
+Result<InteractionCheck> CheckNeverTouch(const ActionHistoryVolume& a, const ActionHistoryVolume& b,
+                                         const InteractionTolerances& tolerances = {});
+
+}  // namespace ensemble::edit
