@@ -1,0 +1,67 @@
+#include "edit/placement.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+
+namespace ensemble::edit {
+
+Result<AlignedSegments> AlignSegments(int frames_a, int frames_b) {
+  if (frames_a < 1 || frames_b < 1) {
+    return InvalidArgument("segments to align need at least one frame each, got " +
+                           std::to_string(frames_a) + " and " + std::to_string(frames_b));
+  }
+  const int shorter = std::min(frames_a, frames_b);
+  AlignedSegments out;
+  for (int m = 0; m < shorter; ++m) {
+    // Integer floor of m τ / τ_short: exact, as Eq. 22 asks.
+    out.frames_a.push_back(static_cast<int>(std::int64_t{m} * frames_a / shorter));
+    out.frames_b.push_back(static_cast<int>(std::int64_t{m} * frames_b / shorter));
+  }
+  return out;
+}
+
+double WrapAngle(double rad) {
+  double r = std::remainder(rad, 2 * std::numbers::pi);
+  if (r <= -std::numbers::pi) r += 2 * std::numbers::pi;
+  return r;
+}
+
+Result<double> MeanFacingRad(const std::vector<Eigen::Vector3d>& directions) {
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector3d& d : directions) {
+    const Eigen::Vector2d floor = d.head<2>();
+    if (floor.norm() > 1e-9) sum += floor.normalized();
+  }
+  if (sum.norm() < 1e-6 * std::max<std::size_t>(1, directions.size())) {
+    return InvalidArgument(
+        "the directions have no mean facing on the floor (none given, all "
+        "vertical, or they cancel out)");
+  }
+  return std::atan2(sum.y(), sum.x());
+}
+
+RelativePlacement PlacementOf(const FloorPose& a, const FloorPose& b) {
+  const Eigen::Vector2d ab = b.root_m - a.root_m;
+  const double towards_b = std::atan2(ab.y(), ab.x());
+  RelativePlacement p;
+  p.distance_m = ab.norm();
+  p.theta_a_rad = WrapAngle(towards_b - a.facing_rad);
+  p.theta_b_rad = WrapAngle(towards_b + std::numbers::pi - b.facing_rad);
+  return p;
+}
+
+FloorTransform PlaceB(const FloorPose& a, const FloorPose& b, const RelativePlacement& p) {
+  const double towards_b = a.facing_rad + p.theta_a_rad;
+  const Eigen::Vector2d root_b =
+      a.root_m + p.distance_m * Eigen::Vector2d(std::cos(towards_b), std::sin(towards_b));
+  const double facing_b = towards_b + std::numbers::pi - p.theta_b_rad;
+  FloorTransform t;
+  t.pivot_on_floor = b.root_m;
+  t.yaw_rad = WrapAngle(facing_b - b.facing_rad);
+  t.translation_m = root_b - b.root_m;
+  return t;
+}
+
+}  // namespace ensemble::edit
