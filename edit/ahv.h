@@ -66,6 +66,8 @@ struct FloorTransform {
 
 class ActionHistoryVolume {
  public:
+  ActionHistoryVolume() = default;  // empty, of no frames
+
   // The AHV of `frames` (one occupancy per frame of the segment, all on one grid), restricted to
   // `interest`. Fails on no frames, differing grids, or labels asked of unlabelled occupancy.
   // An interest volume that keeps no voxel gives an empty AHV (empty() says so).
@@ -104,7 +106,6 @@ class ActionHistoryVolume {
                                   std::int64_t* dropped_voxels = nullptr) const;
 
  private:
-  ActionHistoryVolume() = default;
   void ComputeRoot();
 
   VoxelGridSpec grid_;

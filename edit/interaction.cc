@@ -135,11 +135,15 @@ Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHist
   auto fail = [&](const std::string& text) {
     if (check.violation.empty()) check.violation = text;
   };
+  const bool meeting_type = type == InteractionType::kAttackGuard ||
+                            type == InteractionType::kAfterAttackGuard ||
+                            type == InteractionType::kPunch || type == InteractionType::kAfterPunch;
+  const bool simultaneous = meeting_type && tolerances.pairs == ContactPairs::kSimultaneous;
   ForEachContactPair(a, b, tolerances.contact_voxels, [&](std::size_t ia, std::size_t ib) {
     ++check.contact_pairs;
     const auto in_a = a.Intervals(ia), in_b = b.Intervals(ib);
     const bool held_together = Overlap(in_a, in_b, &contact_frames);
-    if (!check.violation.empty()) return;
+    if (!check.violation.empty() || (simultaneous && !held_together)) return;
     const int a_start = in_a.front().start, a_end = in_a.back().end;
     const int b_start = in_b.front().start, b_end = in_b.back().end;
     const std::string at_a = " voxel " + VoxelText(a.grid(), a.voxels()[ia]);
@@ -190,6 +194,8 @@ Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHist
   if (check.contact_pairs == 0) {
     check.violation = "Eq. 2 (" + tag + "): the two action history volumes do not touch (within " +
                       std::to_string(tolerances.contact_voxels) + " voxels)";
+  } else if (simultaneous && check.frames_in_contact == 0) {
+    check.violation = "Eq. 2 (" + tag + "): the interest volumes never meet at the same frame";
   } else if (type == InteractionType::kContactThroughout && check.frames_in_contact < tau) {
     const auto gap = std::find(contact_frames.begin(), contact_frames.end(), 0);
     check.violation = "Eq. 4 (" + tag + "): the interest volumes do not touch at frame " +

@@ -57,12 +57,26 @@ std::string_view InteractionTypeName(InteractionType type);  // "+&-", "0&0a", .
 // "after_attack_guard", "punch", "after_punch"; the error lists them.
 Result<InteractionType> InteractionTypeFromName(std::string_view name);
 
+// Which voxel pairs the directional conditions (Eq. 3, 7–10) are asked of.
+enum class ContactPairs {
+  // The paper's: every pair of A's and B's voxels that touch in space, whenever each was held.
+  // Swept volumes that cross (two blades passing where the other was a moment before) then
+  // break +&+ although the blades meet only at the end.
+  kSpatial,
+  // Only pairs held by both at one frame, i.e. where the parts actually meet: +&+ then reads
+  // "they meet, and only at the end", as the paper's text explains the type. For the types
+  // whose parts meet (+&+, −&−, +&0, −&0), and Eq. 2 then asks that they meet at some frame;
+  // +&− and 0&0 (one actor where the other was, or contact by frames) stay spatial.
+  kSimultaneous,
+};
+
 struct InteractionTolerances {
   int same_time_frames = 1;  // |t − T_start| or |t − T_end| up to this is "at T_start / T_end"
   int contact_voxels = 1;    // voxels this close (Chebyshev) touch
   // 0&0(c) as augmented by Eq. 11: no shared voxel held by both at once, whichever comes first
   // (for AHVs of several intervals per voxel, as gaze cones are). False: Eq. 6, A after B.
   bool augmented_no_contact = false;
+  ContactPairs pairs = ContactPairs::kSpatial;
 
   Status Validate() const;
 };

@@ -14,10 +14,16 @@ Result<AlignedSegments> AlignSegments(int frames_a, int frames_b) {
   }
   const int shorter = std::min(frames_a, frames_b);
   AlignedSegments out;
+  // Nearest of m (τ − 1) / (τ_short − 1), in integers: ⌊(2 m (τ − 1) + τ_short − 1) / (2 (τ_short −
+  // 1))⌋.
+  auto source = [shorter](int m, int length) {
+    if (shorter == 1) return 0;
+    const std::int64_t d = shorter - 1;
+    return static_cast<int>((2 * std::int64_t{m} * (length - 1) + d) / (2 * d));
+  };
   for (int m = 0; m < shorter; ++m) {
-    // Integer floor of m τ / τ_short: exact, as Eq. 22 asks.
-    out.frames_a.push_back(static_cast<int>(std::int64_t{m} * frames_a / shorter));
-    out.frames_b.push_back(static_cast<int>(std::int64_t{m} * frames_b / shorter));
+    out.frames_a.push_back(source(m, frames_a));
+    out.frames_b.push_back(source(m, frames_b));
   }
   return out;
 }

@@ -16,9 +16,12 @@
 
 namespace ensemble::edit {
 
-// Eq. 22–23: a pair of segments of τ_A and τ_B frames is brought to min(τ_A, τ_B) frames; the
-// longer one keeps frames n = ⌊m τ_long / τ_short⌋, m = 0 .. τ_short − 1. Returns, per segment,
-// the source frame (relative to its segment) of every aligned frame.
+// Eq. 22–23: a pair of segments of τ_A and τ_B frames is brought to min(τ_A, τ_B) frames by
+// linear stretching of the longer one. Its frame n for aligned frame m is the nearest to
+// m (τ_long − 1) / (τ_short − 1), so that first and last frames map onto first and last frames:
+// Eq. 22's ⌊m τ_long / τ_short⌋ would drop up to τ_long / τ_short − 1 frames at the end, where a
+// key segment's moment of contact often is. Returns, per segment, the source frame (relative to
+// its segment) of every aligned frame.
 struct AlignedSegments {
   std::vector<int> frames_a, frames_b;
 };

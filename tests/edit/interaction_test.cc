@@ -72,6 +72,27 @@ TEST(Interaction, AttackGuard) {
   EXPECT_THAT(c.violation, HasSubstr("B leaves"));
 }
 
+TEST(Interaction, AttackGuardOnSimultaneousPairsLetsSweptVolumesCross) {
+  // B's blade swept through x 9..12 at frames 0-2, then waits at x 13: A's blade passes where B
+  // was and meets B's at the end. The paper's spatial pairs see B leave x 9..12 early.
+  const ActionHistoryVolume swept = AhvOf(Block(kTau, [](int f) { return X0(f <= 2 ? 9 : 13); }));
+  ExpectViolated(Check(InteractionType::kAttackGuard, ArrivesAtTheEnd(), swept), "Eq. 7 (+&+)");
+  InteractionTolerances meeting;
+  meeting.pairs = ContactPairs::kSimultaneous;
+  const InteractionCheck c =
+      Check(InteractionType::kAttackGuard, ArrivesAtTheEnd(), swept, meeting);
+  ExpectSatisfied(c);
+  EXPECT_EQ(c.frames_in_contact, 1);
+  // They also met at frame 5 (B came back early): not "only at the end".
+  const ActionHistoryVolume early = AhvOf(Block(kTau, [](int f) { return X0(f == 5 ? 9 : 13); }));
+  ExpectViolated(Check(InteractionType::kAttackGuard, ArrivesAtTheEnd(), early, meeting),
+                 "Eq. 7 (+&+)");
+  // Never at one frame: Eq. 2 in its simultaneous reading.
+  const ActionHistoryVolume gone = AhvOf(Block(kTau, [](int f) { return f <= 3 ? X0(13) : X0(); }));
+  EXPECT_THAT(Check(InteractionType::kAttackGuard, ArrivesAtTheEnd(), gone, meeting).violation,
+              HasSubstr("never meet at the same frame"));
+}
+
 TEST(Interaction, AfterAttackGuard) {
   const ActionHistoryVolume parts = AhvOf(Block(kTau, [](int f) { return X0(13 + f); }));
   ExpectSatisfied(Check(InteractionType::kAfterAttackGuard, LeavesFromTheStart(), parts));

@@ -18,11 +18,13 @@ constexpr double kPi = std::numbers::pi;
 
 TEST(Alignment, TheLongerSegmentIsResampledToTheShorter) {
   const AlignedSegments s = AlignSegments(10, 4).value();
-  EXPECT_THAT(s.frames_a, ElementsAre(0, 2, 5, 7));  // ⌊m · 10 / 4⌋
+  EXPECT_THAT(s.frames_a, ElementsAre(0, 3, 6, 9));  // m · 9 / 3: both ends kept
   EXPECT_THAT(s.frames_b, ElementsAre(0, 1, 2, 3));
   const AlignedSegments t = AlignSegments(3, 5).value();
   EXPECT_THAT(t.frames_a, ElementsAre(0, 1, 2));
-  EXPECT_THAT(t.frames_b, ElementsAre(0, 1, 3));
+  EXPECT_THAT(t.frames_b, ElementsAre(0, 2, 4));
+  EXPECT_THAT(AlignSegments(17, 15).value().frames_a.back(), 16);
+  EXPECT_THAT(AlignSegments(1, 3).value().frames_b, ElementsAre(0));
   EXPECT_THAT(AlignSegments(6, 6).value().frames_b, ElementsAre(0, 1, 2, 3, 4, 5));
   const auto bad = AlignSegments(0, 5);
   ASSERT_FALSE(bad.ok());

@@ -1,0 +1,156 @@
+#include "edit/key_segment.h"
+
+#include <cmath>
+#include <numbers>
+#include <string>
+#include <tuple>
+
+#include "edit/grid.h"
+
+namespace ensemble::edit {
+
+namespace {
+
+std::vector<std::vector<Eigen::Vector3f>> CentresPerFrame(
+    const std::vector<OccupancyGrid>& frames) {
+  std::vector<std::vector<Eigen::Vector3f>> out(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const VoxelGridSpec& g = frames[f].grid;
+    out[f].reserve(frames[f].occupied.size());
+    for (std::int64_t v : frames[f].occupied) {
+      const auto [i, j, k] = g.Unlinear(v);
+      out[f].push_back(g.Centre(i, j, k).cast<float>());
+    }
+  }
+  return out;
+}
+
+Result<ActionHistoryVolume> NonEmptyAhv(const std::vector<OccupancyGrid>& frames,
+                                        const InterestVolume& interest, const std::string& what) {
+  ENSEMBLE_ASSIGN_OR_RETURN(ActionHistoryVolume ahv, ActionHistoryVolume::Build(frames, interest));
+  if (ahv.empty()) {
+    return InvalidArgument(what + " is empty: no voxel of the segment lies in it");
+  }
+  return ahv;
+}
+
+// Whether some centre, moved by `t`, lies in the cone.
+bool SeesAny(const GazeCone& cone, const std::vector<Eigen::Vector3f>& centres,
+             const FloorTransform* t) {
+  for (const Eigen::Vector3f& c : centres) {
+    const Eigen::Vector3d p = t ? t->Apply(c.cast<double>()) : c.cast<double>();
+    if (ConeContains(cone, p)) return true;
+  }
+  return false;
+}
+
+GazeCone Moved(const GazeCone& cone, const FloorTransform& t) {
+  GazeCone out = cone;
+  out.apex_in_world = t.Apply(cone.apex_in_world);
+  const double c = std::cos(t.yaw_rad), s = std::sin(t.yaw_rad);
+  const Eigen::Vector3d& a = cone.axis_in_world;
+  out.axis_in_world = Eigen::Vector3d(c * a.x() - s * a.y(), s * a.x() + c * a.y(), a.z());
+  return out;
+}
+
+}  // namespace
+
+bool ConeContains(const GazeCone& cone, const Eigen::Vector3d& p) {
+  const Eigen::Vector3d axis = cone.axis_in_world.normalized();
+  const Eigen::Vector3d d = p - cone.apex_in_world;
+  const double along = d.dot(axis);
+  if (along < 0 || along > cone.height_m) return false;
+  return along >= std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180.0) * d.norm();
+}
+
+Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& a,
+                                                            const ActorSegment& b,
+                                                            const KeySegmentSpec& spec) {
+  ENSEMBLE_RETURN_IF_ERROR(spec.tolerances.Validate());
+  if (a.occupancy.empty() || a.occupancy.size() != b.occupancy.size()) {
+    return InvalidArgument("the key segment pair has " + std::to_string(a.occupancy.size()) +
+                           " and " + std::to_string(b.occupancy.size()) +
+                           " frames: align them to one length first");
+  }
+  if (!SameGrid(a.occupancy.front().grid, b.occupancy.front().grid)) {
+    return InvalidArgument("the two actors' occupancy is on different voxel grids");
+  }
+  if (spec.mutual_visibility &&
+      (a.gaze.size() != a.occupancy.size() || b.gaze.size() != b.occupancy.size())) {
+    return InvalidArgument("mutual visibility needs a gazing cone for every frame of both actors");
+  }
+  for (const std::vector<GazeCone>* cones : {&a.gaze, &b.gaze}) {
+    for (const GazeCone& cone : *cones) ENSEMBLE_RETURN_IF_ERROR(cone.Validate());
+  }
+  KeySegmentConstraints k;
+  k.spec_ = spec;
+  ENSEMBLE_ASSIGN_OR_RETURN(k.body_a_, NonEmptyAhv(a.occupancy, {}, "A's body"));
+  ENSEMBLE_ASSIGN_OR_RETURN(k.body_b_, NonEmptyAhv(b.occupancy, {}, "B's body"));
+  ENSEMBLE_ASSIGN_OR_RETURN(k.part_a_,
+                            NonEmptyAhv(a.occupancy, spec.interest_a, "A's interest volume"));
+  ENSEMBLE_ASSIGN_OR_RETURN(k.part_b_,
+                            NonEmptyAhv(b.occupancy, spec.interest_b, "B's interest volume"));
+  for (std::size_t n = 0; n < spec.never_touch.size(); ++n) {
+    const std::string which = "never-touch pair " + std::to_string(n + 1);
+    ENSEMBLE_ASSIGN_OR_RETURN(ActionHistoryVolume first,
+                              NonEmptyAhv(a.occupancy, spec.never_touch[n].first, which + " (A)"));
+    ENSEMBLE_ASSIGN_OR_RETURN(ActionHistoryVolume second,
+                              NonEmptyAhv(b.occupancy, spec.never_touch[n].second, which + " (B)"));
+    k.never_touch_.emplace_back(std::move(first), std::move(second));
+  }
+  k.gaze_a_ = a.gaze;
+  k.gaze_b_ = b.gaze;
+  if (spec.mutual_visibility) {
+    k.body_centres_a_ = CentresPerFrame(a.occupancy);
+    k.body_centres_b_ = CentresPerFrame(b.occupancy);
+  }
+  // Facing: the mean gaze when there is one, else the body's principal direction is unknown and
+  // facing is taken as +x (placements then measure angles from it).
+  for (auto [cones, pose, body] :
+       {std::tuple{&a.gaze, &k.pose_a_, &k.body_a_}, std::tuple{&b.gaze, &k.pose_b_, &k.body_b_}}) {
+    pose->root_m = body->RootOnFloor();
+    if (cones->empty()) continue;
+    std::vector<Eigen::Vector3d> axes;
+    for (const GazeCone& cone : *cones) axes.push_back(cone.axis_in_world);
+    ENSEMBLE_ASSIGN_OR_RETURN(pose->facing_rad, MeanFacingRad(axes));
+  }
+  return k;
+}
+
+PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement) const {
+  const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
+  PlacementVerdict v;
+  const InteractionCheck type =
+      CheckInteraction(spec_.type, part_a_, part_b_.Transformed(t), spec_.tolerances).value();
+  if (!type.satisfied) {
+    v.failed = "body-action type: " + type.violation;
+    return v;
+  }
+  if (spec_.mutual_visibility) {
+    for (int f = 0; f < duration_frames(); ++f) {
+      const auto frame = static_cast<std::size_t>(f);
+      if (!SeesAny(gaze_a_[frame], body_centres_b_[frame], &t)) {
+        v.failed = "mutual visibility (Eq. 24): A does not see B at frame " + std::to_string(f);
+        return v;
+      }
+      if (!SeesAny(Moved(gaze_b_[frame], t), body_centres_a_[frame], nullptr)) {
+        v.failed = "mutual visibility (Eq. 24): B does not see A at frame " + std::to_string(f);
+        return v;
+      }
+    }
+  }
+  for (std::size_t n = 0; n < never_touch_.size(); ++n) {
+    const InteractionCheck c =
+        CheckNeverTouch(never_touch_[n].first, never_touch_[n].second.Transformed(t),
+                        spec_.tolerances)
+            .value();
+    if (!c.satisfied) {
+      v.failed = "fidelity, never-touch pair " + std::to_string(n + 1) + ": " + c.violation;
+      return v;
+    }
+  }
+  v.satisfied = true;
+  return v;
+}
+
+}  // namespace ensemble::edit

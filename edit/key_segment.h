@@ -1,0 +1,72 @@
+// The editor's constraints on one key segment pair (Section 4.1.3.1), tested at a relative
+// placement of B against A: the body-action type from the interaction dictionary on the touching
+// parts, mutual visibility (Eq. 24) and fidelity (Eq. 25).
+//
+// A stays where it was captured; a placement P moves B by PlaceB (edit/placement.h) from B's
+// captured pose. Each actor's pose is its body AHV's root on the floor and its mean gaze facing.
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/occupancy.h"
+#include "core/status.h"
+#include "edit/ahv.h"
+#include "edit/interaction.h"
+#include "edit/placement.h"
+
+namespace ensemble::edit {
+
+// One actor's key segment, already aligned (AlignSegments): per frame its labelled occupancy
+// and, for mutual visibility, its gazing cone.
+struct ActorSegment {
+  std::vector<OccupancyGrid> occupancy;
+  std::vector<GazeCone> gaze;  // one per frame, or empty (then no visibility constraint)
+};
+
+struct KeySegmentSpec {
+  InteractionType type = InteractionType::kContactAtSomeMoment;
+  InterestVolume interest_a, interest_b;  // the parts whose actions make the interaction
+  // Pairs of A's and B's interest volumes that must never touch (fidelity).
+  std::vector<std::pair<InterestVolume, InterestVolume>> never_touch;
+  bool mutual_visibility = true;
+  InteractionTolerances tolerances;
+};
+
+struct PlacementVerdict {
+  bool satisfied = false;
+  std::string failed;  // the constraint that failed and why; empty when satisfied
+};
+
+class KeySegmentConstraints {
+ public:
+  // Fails when the segments differ in length or grid, an interest volume is empty, or mutual
+  // visibility is asked without gaze for every frame.
+  static Result<KeySegmentConstraints> Create(const ActorSegment& a, const ActorSegment& b,
+                                              const KeySegmentSpec& spec);
+
+  const FloorPose& pose_a() const { return pose_a_; }
+  const FloorPose& pose_b() const { return pose_b_; }
+  int duration_frames() const { return body_a_.duration_frames(); }
+
+  // The constraints at `placement`, cheapest first: the type on the touching parts, then
+  // visibility, then fidelity.
+  PlacementVerdict Test(const RelativePlacement& placement) const;
+
+ private:
+  KeySegmentConstraints() = default;
+
+  KeySegmentSpec spec_;
+  ActionHistoryVolume body_a_, body_b_, part_a_, part_b_;
+  std::vector<std::pair<ActionHistoryVolume, ActionHistoryVolume>> never_touch_;
+  std::vector<GazeCone> gaze_a_, gaze_b_;
+  // Per frame, the body's voxel centres (for the visibility test).
+  std::vector<std::vector<Eigen::Vector3f>> body_centres_a_, body_centres_b_;
+  FloorPose pose_a_, pose_b_;
+};
+
+// Whether `cone` contains `p`.
+bool ConeContains(const GazeCone& cone, const Eigen::Vector3d& p_in_world);
+
+}  // namespace ensemble::edit
