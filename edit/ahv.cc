@@ -30,11 +30,18 @@ Status GazeCone::Validate() const {
   return Status::Ok();
 }
 
+bool GazeCone::Contains(const Eigen::Vector3d& p) const {
+  const Eigen::Vector3d axis = axis_in_world.normalized();
+  const Eigen::Vector3d d = p - apex_in_world;
+  const double along = d.dot(axis);
+  if (along < 0 || along > height_m) return false;
+  return along >= std::cos(0.5 * aperture_deg * std::numbers::pi / 180.0) * d.norm();
+}
+
 Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCone& cone) {
   ENSEMBLE_RETURN_IF_ERROR(grid.Validate());
   ENSEMBLE_RETURN_IF_ERROR(cone.Validate());
   const Eigen::Vector3d axis = cone.axis_in_world.normalized();
-  const double cos_half = std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180.0);
   const double tan_half = std::tan(0.5 * cone.aperture_deg * std::numbers::pi / 180.0);
   // The cone's bounding box: the apex and the disc at its base.
   const Eigen::Vector3d base = cone.apex_in_world + cone.height_m * axis;
@@ -54,10 +61,7 @@ Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCon
   for (int k = range.lo[2]; k <= range.hi[2]; ++k) {
     for (int j = range.lo[1]; j <= range.hi[1]; ++j) {
       for (int i = range.lo[0]; i <= range.hi[0]; ++i) {
-        const Eigen::Vector3d d = grid.Centre(i, j, k) - cone.apex_in_world;
-        const double along = d.dot(axis);
-        if (along < 0 || along > cone.height_m) continue;
-        if (along >= cos_half * d.norm()) out.occupied.push_back(grid.Linear(i, j, k));
+        if (cone.Contains(grid.Centre(i, j, k))) out.occupied.push_back(grid.Linear(i, j, k));
       }
     }
   }
@@ -69,6 +73,14 @@ Eigen::Vector3d FloorTransform::Apply(const Eigen::Vector3d& p) const {
   const Eigen::Vector2d d = p.head<2>() - pivot_on_floor;
   return {pivot_on_floor.x() + c * d.x() - s * d.y() + translation_m.x(),
           pivot_on_floor.y() + s * d.x() + c * d.y() + translation_m.y(), p.z()};
+}
+
+FloorTransform FloorTransform::Inverse() const {
+  FloorTransform inverse;
+  inverse.yaw_rad = -yaw_rad;
+  inverse.pivot_on_floor = pivot_on_floor + translation_m;
+  inverse.translation_m = -translation_m;
+  return inverse;
 }
 
 Result<ActionHistoryVolume> ActionHistoryVolume::Build(std::span<const OccupancyGrid> frames,

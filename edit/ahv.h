@@ -48,6 +48,7 @@ struct GazeCone {
   double height_m = 5.0;
 
   Status Validate() const;
+  bool Contains(const Eigen::Vector3d& p_in_world) const;
 };
 
 // The voxels of `grid` whose centres lie inside the cone.
@@ -62,6 +63,8 @@ struct FloorTransform {
   Eigen::Vector2d translation_m = Eigen::Vector2d::Zero();
 
   Eigen::Vector3d Apply(const Eigen::Vector3d& p_in_world) const;
+  FloorTransform Inverse() const;
+  bool IsIdentity() const { return yaw_rad == 0 && translation_m.isZero(); }
 };
 
 class ActionHistoryVolume {

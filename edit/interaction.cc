@@ -48,11 +48,16 @@ bool Overlap(std::span<const FrameInterval> a, std::span<const FrameInterval> b,
   return any;
 }
 
-// Calls visit(index in a, index in b) for every pair of voxels within `reach` voxels.
+// Calls visit(index in a, index in b) for every pair of voxels within `reach` voxels, B moved
+// by `b_moved`: A's voxel centres are taken back into B's frame (no voxelization of B per
+// placement), and B's voxel containing each is the one A's voxel is compared with.
 void ForEachContactPair(const ActionHistoryVolume& a, const ActionHistoryVolume& b, int reach,
+                        const FloorTransform& b_moved,
                         const std::function<void(std::size_t, std::size_t)>& visit) {
   if (a.empty() || b.empty()) return;
   const VoxelGridSpec& g = a.grid();
+  const bool moved = !b_moved.IsIdentity();
+  const FloorTransform to_b = b_moved.Inverse();
   std::array<int, 3> lo{g.dims[0], g.dims[1], g.dims[2]}, hi{-1, -1, -1};
   for (std::int64_t v : b.voxels()) {
     const auto ijk = g.Unlinear(v);
@@ -62,7 +67,13 @@ void ForEachContactPair(const ActionHistoryVolume& a, const ActionHistoryVolume&
     }
   }
   for (std::size_t ia = 0; ia < a.voxels().size(); ++ia) {
-    const auto [i, j, k] = g.Unlinear(a.voxels()[ia]);
+    std::array<int, 3> at = g.Unlinear(a.voxels()[ia]);
+    if (moved) {
+      const Eigen::Vector3d q =
+          (to_b.Apply(g.Centre(at[0], at[1], at[2])) - g.origin_in_world) / g.voxel_m;
+      for (int d = 0; d < 3; ++d) at[d] = static_cast<int>(std::floor(q[d]));
+    }
+    const auto [i, j, k] = at;
     if (i < lo[0] || i > hi[0] || j < lo[1] || j > hi[1] || k < lo[2] || k > hi[2]) continue;
     for (int dk = -reach; dk <= reach; ++dk) {
       const int kk = k + dk;
@@ -124,7 +135,8 @@ Status InteractionTolerances::Validate() const {
 
 Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHistoryVolume& a,
                                           const ActionHistoryVolume& b,
-                                          const InteractionTolerances& tolerances) {
+                                          const InteractionTolerances& tolerances,
+                                          const FloorTransform& b_moved) {
   ENSEMBLE_RETURN_IF_ERROR(CheckComparable(a, b, tolerances));
   const int tau = a.duration_frames();
   const int tol = tolerances.same_time_frames;
@@ -139,7 +151,7 @@ Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHist
                             type == InteractionType::kAfterAttackGuard ||
                             type == InteractionType::kPunch || type == InteractionType::kAfterPunch;
   const bool simultaneous = meeting_type && tolerances.pairs == ContactPairs::kSimultaneous;
-  ForEachContactPair(a, b, tolerances.contact_voxels, [&](std::size_t ia, std::size_t ib) {
+  ForEachContactPair(a, b, tolerances.contact_voxels, b_moved, [&](std::size_t ia, std::size_t ib) {
     ++check.contact_pairs;
     const auto in_a = a.Intervals(ia), in_b = b.Intervals(ib);
     const bool held_together = Overlap(in_a, in_b, &contact_frames);
@@ -210,11 +222,12 @@ Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHist
 }
 
 Result<InteractionCheck> CheckNeverTouch(const ActionHistoryVolume& a, const ActionHistoryVolume& b,
-                                         const InteractionTolerances& tolerances) {
+                                         const InteractionTolerances& tolerances,
+                                         const FloorTransform& b_moved) {
   ENSEMBLE_RETURN_IF_ERROR(CheckComparable(a, b, tolerances));
   InteractionCheck check;
   std::vector<char> contact_frames(static_cast<std::size_t>(a.duration_frames()), 0);
-  ForEachContactPair(a, b, tolerances.contact_voxels, [&](std::size_t ia, std::size_t ib) {
+  ForEachContactPair(a, b, tolerances.contact_voxels, b_moved, [&](std::size_t ia, std::size_t ib) {
     ++check.contact_pairs;
     if (Overlap(a.Intervals(ia), b.Intervals(ib), &contact_frames) && check.violation.empty()) {
       check.violation = "Eq. 25 (fidelity): A holds voxel " + VoxelText(a.grid(), a.voxels()[ia]) +

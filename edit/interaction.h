@@ -90,16 +90,20 @@ struct InteractionCheck {
   std::int64_t frames_in_contact = 0;  // frames at which some touching pair is held by both
 };
 
-// Whether A and B (same grid, same τ) form an interaction of `type`. Fails (a Status) only on
-// input that cannot be compared: other grids, other durations, bad tolerances. An empty AHV
-// touches nothing: the check is then unsatisfied by Eq. 2.
+// Whether A and B (same grid, same τ), B moved by `b_moved`, form an interaction of `type`.
+// A moved B is compared without voxelizing it anew: each of A's voxels is compared with B's
+// voxel containing its centre taken back by `b_moved` (for the identity, the voxel itself).
+// Fails (a Status) only on input that cannot be compared: other grids, other durations, bad
+// tolerances. An empty AHV touches nothing: the check is then unsatisfied by Eq. 2.
 Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHistoryVolume& a,
                                           const ActionHistoryVolume& b,
-                                          const InteractionTolerances& tolerances = {});
+                                          const InteractionTolerances& tolerances = {},
+                                          const FloorTransform& b_moved = {});
 
 // Fidelity (Section 4.1.3.1, Eq. 25): bodies that must not touch never hold voxels within
 // `tolerances.contact_voxels` of each other at the same frame (Eq. 11 on the pair).
 Result<InteractionCheck> CheckNeverTouch(const ActionHistoryVolume& a, const ActionHistoryVolume& b,
-                                         const InteractionTolerances& tolerances = {});
+                                         const InteractionTolerances& tolerances = {},
+                                         const FloorTransform& b_moved = {});
 
 }  // namespace ensemble::edit

@@ -34,16 +34,6 @@ Result<ActionHistoryVolume> NonEmptyAhv(const std::vector<OccupancyGrid>& frames
   return ahv;
 }
 
-// Whether some centre, moved by `t`, lies in the cone.
-bool SeesAny(const GazeCone& cone, const std::vector<Eigen::Vector3f>& centres,
-             const FloorTransform* t) {
-  for (const Eigen::Vector3f& c : centres) {
-    const Eigen::Vector3d p = t ? t->Apply(c.cast<double>()) : c.cast<double>();
-    if (ConeContains(cone, p)) return true;
-  }
-  return false;
-}
-
 GazeCone Moved(const GazeCone& cone, const FloorTransform& t) {
   GazeCone out = cone;
   out.apex_in_world = t.Apply(cone.apex_in_world);
@@ -53,15 +43,22 @@ GazeCone Moved(const GazeCone& cone, const FloorTransform& t) {
   return out;
 }
 
-}  // namespace
-
-bool ConeContains(const GazeCone& cone, const Eigen::Vector3d& p) {
-  const Eigen::Vector3d axis = cone.axis_in_world.normalized();
-  const Eigen::Vector3d d = p - cone.apex_in_world;
-  const double along = d.dot(axis);
-  if (along < 0 || along > cone.height_m) return false;
-  return along >= std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180.0) * d.norm();
+// Whether some centre lies in the cone: the cone's constants once, then a few multiplications
+// per centre (the visibility test runs over every voxel of a body at every frame).
+bool SeesAny(const GazeCone& cone, const std::vector<Eigen::Vector3f>& centres) {
+  const Eigen::Vector3f apex = cone.apex_in_world.cast<float>();
+  const Eigen::Vector3f axis = cone.axis_in_world.normalized().cast<float>();
+  const float c = static_cast<float>(std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180));
+  const float cos2 = c * c, height = static_cast<float>(cone.height_m);
+  for (const Eigen::Vector3f& p : centres) {
+    const Eigen::Vector3f d = p - apex;
+    const float along = d.dot(axis);
+    if (along >= 0 && along <= height && along * along >= cos2 * d.squaredNorm()) return true;
+  }
+  return false;
 }
+
+}  // namespace
 
 Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& a,
                                                             const ActorSegment& b,
@@ -121,19 +118,21 @@ PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement)
   const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
   PlacementVerdict v;
   const InteractionCheck type =
-      CheckInteraction(spec_.type, part_a_, part_b_.Transformed(t), spec_.tolerances).value();
+      CheckInteraction(spec_.type, part_a_, part_b_, spec_.tolerances, t).value();
   if (!type.satisfied) {
     v.failed = "body-action type: " + type.violation;
     return v;
   }
   if (spec_.mutual_visibility) {
+    const FloorTransform to_b = t.Inverse();
     for (int f = 0; f < duration_frames(); ++f) {
       const auto frame = static_cast<std::size_t>(f);
-      if (!SeesAny(gaze_a_[frame], body_centres_b_[frame], &t)) {
+      // A's cone taken into B's take, where B's body is.
+      if (!SeesAny(Moved(gaze_a_[frame], to_b), body_centres_b_[frame])) {
         v.failed = "mutual visibility (Eq. 24): A does not see B at frame " + std::to_string(f);
         return v;
       }
-      if (!SeesAny(Moved(gaze_b_[frame], t), body_centres_a_[frame], nullptr)) {
+      if (!SeesAny(Moved(gaze_b_[frame], t), body_centres_a_[frame])) {
         v.failed = "mutual visibility (Eq. 24): B does not see A at frame " + std::to_string(f);
         return v;
       }
@@ -141,9 +140,7 @@ PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement)
   }
   for (std::size_t n = 0; n < never_touch_.size(); ++n) {
     const InteractionCheck c =
-        CheckNeverTouch(never_touch_[n].first, never_touch_[n].second.Transformed(t),
-                        spec_.tolerances)
-            .value();
+        CheckNeverTouch(never_touch_[n].first, never_touch_[n].second, spec_.tolerances, t).value();
     if (!c.satisfied) {
       v.failed = "fidelity, never-touch pair " + std::to_string(n + 1) + ": " + c.violation;
       return v;

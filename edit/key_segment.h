@@ -66,7 +66,4 @@ class KeySegmentConstraints {
   FloorPose pose_a_, pose_b_;
 };
 
-// Whether `cone` contains `p`.
-bool ConeContains(const GazeCone& cone, const Eigen::Vector3d& p_in_world);
-
 }  // namespace ensemble::edit
