@@ -125,6 +125,21 @@ Result<InteractionType> InteractionTypeFromName(std::string_view name) {
                          known);
 }
 
+Result<InteractionRoles> ParseInteraction(std::string_view name) {
+  constexpr std::pair<std::string_view, InteractionType> kSwapped[] = {
+      {"0&+", InteractionType::kPunch},
+      {"0&-", InteractionType::kAfterPunch},
+      {"-&+", InteractionType::kPushPull}};
+  for (const auto& [swapped, type] : kSwapped) {
+    if (name == swapped) return InteractionRoles{type, true};
+  }
+  const Result<InteractionType> type = InteractionTypeFromName(name);
+  if (!type.ok()) {
+    return InvalidArgument(type.status().message() + "; with B's region first: 0&+, 0&-, -&+");
+  }
+  return InteractionRoles{*type, false};
+}
+
 Status InteractionTolerances::Validate() const {
   if (same_time_frames < 0) return InvalidArgument("same_time_frames must be ≥ 0");
   if (contact_voxels < 0 || contact_voxels > 8) {

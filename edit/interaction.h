@@ -70,6 +70,14 @@ enum class ContactPairs {
   kSimultaneous,
 };
 
+// A type and which actor's region comes first: "+&0" is A's punch on B, "0&+" B's punch on A.
+struct InteractionRoles {
+  InteractionType type = InteractionType::kContactAtSomeMoment;
+  bool b_first = false;  // the type's first region is B's ("0&+", "0&-", "-&+")
+};
+// Every name above, and the role-swapped "0&+", "0&-", "-&+".
+Result<InteractionRoles> ParseInteraction(std::string_view name);
+
 struct InteractionTolerances {
   int same_time_frames = 1;  // |t − T_start| or |t − T_end| up to this is "at T_start / T_end"
   int contact_voxels = 1;    // voxels this close (Chebyshev) touch

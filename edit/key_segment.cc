@@ -117,8 +117,11 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
 PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement) const {
   const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
   PlacementVerdict v;
+  // With B's region first, B stays and A moves by the inverse: the same relative placement.
   const InteractionCheck type =
-      CheckInteraction(spec_.type, part_a_, part_b_, spec_.tolerances, t).value();
+      spec_.b_first
+          ? CheckInteraction(spec_.type, part_b_, part_a_, spec_.tolerances, t.Inverse()).value()
+          : CheckInteraction(spec_.type, part_a_, part_b_, spec_.tolerances, t).value();
   if (!type.satisfied) {
     v.failed = "body-action type: " + type.violation;
     return v;

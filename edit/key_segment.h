@@ -27,6 +27,7 @@ struct ActorSegment {
 
 struct KeySegmentSpec {
   InteractionType type = InteractionType::kContactAtSomeMoment;
+  bool b_first = false;  // the type's first region is B's (ParseInteraction's "0&+")
   InterestVolume interest_a, interest_b;  // the parts whose actions make the interaction
   // Pairs of A's and B's interest volumes that must never touch (fidelity).
   std::vector<std::pair<InterestVolume, InterestVolume>> never_touch;

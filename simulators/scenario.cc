@@ -320,8 +320,8 @@ std::vector<Scenario> MakeScenarios() {
   add("kungfu", "A punches B's chest, B recoils; then B punches A",
       {{88, 100, "+&0", BodyPart::kRightHand, BodyPart::kTorso, 100},
        {100, 112, "-&0", BodyPart::kRightHand, BodyPart::kTorso, 100},
-       {150, 162, "+&0", BodyPart::kTorso, BodyPart::kRightHand, 162},
-       {162, 174, "-&0", BodyPart::kTorso, BodyPart::kRightHand, 162}},
+       {150, 162, "0&+", BodyPart::kTorso, BodyPart::kRightHand, 162},
+       {162, 174, "0&-", BodyPart::kTorso, BodyPart::kRightHand, 162}},
       KungFu);
 
   auto board_scene = [&](std::string name, std::string description, SceneKind kind, int frames,

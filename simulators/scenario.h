@@ -16,7 +16,8 @@ namespace ensemble::sim {
 struct KeySegment {
   int start_frame = 0;  // inclusive
   int end_frame = 0;    // inclusive
-  // Interaction type (DESIGN.md §5): "+&-", "0&0a", "0&0b", "0&0c", "+&+", "-&-", "+&0", "-&0".
+  // Interaction type (DESIGN.md §5): "+&-", "0&0a", "0&0b", "0&0c", "+&+", "-&-", "+&0", "-&0",
+  // A's region first; "0&+", "0&-" and "-&+" when B's part acts (B punches A).
   std::string type;
   BodyPart part_a = BodyPart::kNone;  // the touching parts, A's and B's
   BodyPart part_b = BodyPart::kNone;

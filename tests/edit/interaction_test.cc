@@ -226,6 +226,11 @@ TEST(Interaction, IncomparableVolumesAndBadNamesAreErrors) {
     EXPECT_EQ(InteractionTypeFromName(InteractionTypeName(type)).value(), type);
   }
   EXPECT_EQ(InteractionTypeFromName("punch").value(), InteractionType::kPunch);
+  const InteractionRoles b_punches = ParseInteraction("0&+").value();
+  EXPECT_EQ(b_punches.type, InteractionType::kPunch);
+  EXPECT_TRUE(b_punches.b_first);
+  EXPECT_FALSE(ParseInteraction("+&0").value().b_first);
+  EXPECT_THAT(ParseInteraction("0&9").status().message(), HasSubstr("0&+, 0&-, -&+"));
   const auto unknown = InteractionTypeFromName("hug");
   ASSERT_FALSE(unknown.ok());
   EXPECT_THAT(unknown.status().message(), HasSubstr("0&0c"));

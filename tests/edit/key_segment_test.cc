@@ -89,14 +89,16 @@ SeparateSegment Capture(const std::string& scenario_name, std::size_t index) {
       seg.gaze.push_back(cone);
     }
   }
-  s.spec.type = InteractionTypeFromName(key.type).value();
-  if (s.spec.type == InteractionType::kAttackGuard ||
-      s.spec.type == InteractionType::kAfterAttackGuard) {
+  const InteractionRoles roles = ParseInteraction(key.type).value();
+  s.spec.type = roles.type;
+  s.spec.b_first = roles.b_first;
+  if (s.spec.type != InteractionType::kContactThroughout &&
+      s.spec.type != InteractionType::kContactAtSomeMoment) {
     // The blades cross the space the other swept a moment before (kSpatial fails there), and
-    // the strike eases in to a stop on the guard: the blades are within a voxel (2 cm) for the
-    // last 4 frames of the segment (measured; 3 frames fail).
+    // strikes ease in to a stop on their target: the parts are within a voxel (2 cm) for the
+    // last 4-5 frames of a segment (0.2 s; measured on chambara's second exchange, 4 fail).
     s.spec.tolerances.pairs = ContactPairs::kSimultaneous;
-    s.spec.tolerances.same_time_frames = 4;
+    s.spec.tolerances.same_time_frames = 5;
   }
   s.spec.interest_a.part_labels = {static_cast<std::uint8_t>(key.part_a)};
   s.spec.interest_b.part_labels = {static_cast<std::uint8_t>(key.part_b)};
@@ -148,7 +150,10 @@ TEST_P(SeparateTakes, TheTruePlacementSatisfiesEveryConstraintAndAFarOneDoesNot)
 
 INSTANTIATE_TEST_SUITE_P(Scenarios, SeparateTakes,
                          ::testing::Values(std::pair{"handshake", 0}, std::pair{"highfive", 0},
-                                           std::pair{"chambara", 0}, std::pair{"chambara", 1}),
+                                           std::pair{"chambara", 0}, std::pair{"chambara", 1},
+                                           std::pair{"chambara", 2}, std::pair{"chambara", 3},
+                                           std::pair{"kungfu", 0}, std::pair{"kungfu", 1},
+                                           std::pair{"kungfu", 2}, std::pair{"kungfu", 3}),
                          [](const auto& param_info) {
                            return std::string(param_info.param.first) + "_" +
                                   std::to_string(param_info.param.second);
