@@ -25,3 +25,7 @@ target_link_libraries(silhouette_bench PRIVATE ensemble_reconstruct ensemble_sim
 add_executable(mesh_bench reconstruct/mesh_bench.cc)
 ensemble_target_defaults(mesh_bench)
 target_link_libraries(mesh_bench PRIVATE ensemble_reconstruct ensemble_simulators)
+
+add_executable(search_bench edit/search_bench.cc)
+ensemble_target_defaults(search_bench)
+target_link_libraries(search_bench PRIVATE ensemble_edit ensemble_simulators)
