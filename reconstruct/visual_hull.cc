@@ -24,7 +24,9 @@ double SecondsSince(Clock::time_point start) {
 
 constexpr int kBlockPx = 8;         // the tables' block size: one byte of a mask row
 constexpr int kTopCellVoxels = 64;  // one 64-bit word of a grid row: threads never share a word
-constexpr double kFootprintMarginPx = 0.5;
+// Added to a footprint's reach: far more than the rounding of the double arithmetic (the
+// Jacobian's sampling has its own margin, MakeConstants).
+constexpr double kFootprintMarginPx = 0.05;
 // Footprints up to this many pixels are also checked bit by bit (tighter than the blocks).
 constexpr int kExactFootprintPx = 48 * 48;
 
@@ -43,7 +45,9 @@ struct VisualHull::CameraConstants {
   double r2_valid = 0;  // squared undistorted radius up to which the lens model is one-to-one
   double r_valid = 0;
   double jacobian_bound = 1;  // the largest spectral norm of the distortion Jacobian within it
-  double f_max = 1;
+  // Bounds on |∂u/∂x|, |∂u/∂y| and |∂v/∂x|, |∂v/∂y| (pixels per normalized unit) within it: the
+  // focal lengths times the largest magnitude of each entry of the distortion Jacobian.
+  double du_dx = 1, du_dy = 0, dv_dx = 0, dv_dy = 1;
 
   Eigen::Vector3d ToCam(const Eigen::Vector3d& p) const {
     return {r[0] * p.x() + r[1] * p.y() + r[2] * p.z() + t[0],
@@ -73,10 +77,11 @@ struct VisualHull::CameraConstants {
     if (x * x + y * y > r2_valid) return false;
     double u, v;
     Pixel(x, y, &u, &v);
-    const double fu = std::floor(u + 0.5), fv = std::floor(v + 0.5);
-    if (fu < 0 || fv < 0 || fu >= width_px || fv >= height_px) return false;
-    *ix = static_cast<int>(fu);
-    *iy = static_cast<int>(fv);
+    // floor(u + 0.5) ∈ [0, width) exactly when u + 0.5 ∈ [0, width), where it truncates.
+    const double hu = u + 0.5, hv = v + 0.5;
+    if (!(hu >= 0 && hv >= 0 && hu < width_px && hv < height_px)) return false;
+    *ix = static_cast<int>(hu);
+    *iy = static_cast<int>(hv);
     return true;
   }
 };
@@ -103,7 +108,6 @@ Result<CameraConstants> MakeConstants(const Camera& camera) {
   c.rational = c.k[5] != 0 || c.k[6] != 0 || c.k[7] != 0;
   c.width_px = in.width_px;
   c.height_px = in.height_px;
-  c.f_max = std::max(in.fx, in.fy);
 
   // The undistorted radius that reaches the image's farthest border pixel, with 10 % to spare.
   double r_image = 0;
@@ -147,8 +151,10 @@ Result<CameraConstants> MakeConstants(const Camera& camera) {
                              ": its lens model folds over inside the image; check the "
                              "calibration's distortion coefficients");
     }
-    // The Jacobian's norm over a polar grid of the valid disc, with margin for between samples.
+    // The Jacobian's norm and its entries' magnitudes over a polar grid of the valid disc, with
+    // margin for between samples (5 % of the norm, also added to each entry).
     double bound = 0;
+    Eigen::Matrix2d entries = Eigen::Matrix2d::Zero();
     for (int i = 0; i <= 48; ++i) {
       const double rr = c.r_valid * i / 48.0;
       for (int a = 0; a < 32; ++a) {
@@ -156,9 +162,19 @@ Result<CameraConstants> MakeConstants(const Camera& camera) {
         const Eigen::Matrix2d j =
             in.distortion.DistortJacobian(Eigen::Vector2d(rr * std::cos(phi), rr * std::sin(phi)));
         bound = std::max(bound, j.operatorNorm());
+        entries = entries.cwiseMax(j.cwiseAbs());
       }
     }
     c.jacobian_bound = 1.05 * bound;
+    // An entry never exceeds the norm.
+    entries = (entries.array() + 0.05 * bound).min(c.jacobian_bound).matrix();
+    c.du_dx = in.fx * entries(0, 0);
+    c.du_dy = in.fx * entries(0, 1);
+    c.dv_dx = in.fy * entries(1, 0);
+    c.dv_dy = in.fy * entries(1, 1);
+  } else {
+    c.du_dx = in.fx;
+    c.dv_dy = in.fy;
   }
   c.r2_valid = c.r_valid * c.r_valid;
   return c;
@@ -240,6 +256,7 @@ class GridBits {
     const std::uint64_t run = n == 64 ? ~std::uint64_t{0} : ((std::uint64_t{1} << n) - 1) << lo;
     Row(j, k)[i0 >> 6] |= run;
   }
+  std::uint64_t* Row(int j, int k) { return bits_.data() + RowOffset(j, k); }
   // The set voxels as sorted linear indices; leaves every bit clear for the next carve.
   void ExtractAndClear(std::vector<std::int64_t>* occupied) {
     std::size_t count = 0;
@@ -264,7 +281,6 @@ class GridBits {
   std::size_t RowOffset(int j, int k) const {
     return (static_cast<std::size_t>(k) * dims_[1] + j) * words_per_row_;
   }
-  std::uint64_t* Row(int j, int k) { return bits_.data() + RowOffset(j, k); }
 
   std::array<int, 3> dims_;
   int words_per_row_;
@@ -280,6 +296,16 @@ struct CarveContext {
   GridBits* bits;
   std::int64_t cells = 0, footprints = 0, voxel_tests = 0;
   int last_carver = 0;
+  // The hierarchical carve's top cell: the voxels it set, and which of its rows (j, k) hold any
+  // (bit j mod 64 of word k mod 64), so that reading the grid out skips the rest.
+  std::int64_t set_bits = 0;
+  std::array<std::uint64_t, kTopCellVoxels> touched{};
+
+  void SetRun(int i0, int i1, int j, int k) {
+    bits->SetRun(i0, i1, j, k);
+    set_bits += i1 - i0;
+    touched[k % kTopCellVoxels] |= std::uint64_t{1} << (j % kTopCellVoxels);
+  }
 };
 
 enum class Content { kNone, kSome, kAll };
@@ -312,49 +338,62 @@ bool CentreInside(const CarveContext& ctx, int c, const Eigen::Vector3d& p) {
   return (*ctx.masks)[c]->At(x, y);
 }
 
-// The conservative verdict of camera c on every voxel centre within `radius_m` of `centre`.
-Footprint Classify(const CarveContext& ctx, int c, const Eigen::Vector3d& centre, double radius_m) {
+// The conservative verdict of camera c on every voxel centre within `half` (per world axis) of
+// `centre`.
+Footprint Classify(const CarveContext& ctx, int c, const Eigen::Vector3d& centre,
+                   const Eigen::Vector3d& half) {
   const CameraConstants& cam = (*ctx.cameras)[c];
   const Footprint outside = ctx.keep_outside ? Footprint::kForeground : Footprint::kBackground;
   const Eigen::Vector3d p = cam.ToCam(centre);
-  if (!(p.z() - radius_m > 1e-6)) {
-    return p.z() + radius_m < 0 ? outside : Footprint::kMixed;  // wholly behind, or about
+  const double* r = cam.r;
+  // q = p + R δ with |δ_i| ≤ half_i: |(R δ)_z| ≤ dz.
+  const double dz =
+      half.x() * std::abs(r[6]) + half.y() * std::abs(r[7]) + half.z() * std::abs(r[8]);
+  if (!(p.z() - dz > 1e-6)) {
+    return p.z() + dz < -1e-6 ? outside : Footprint::kMixed;  // wholly behind, or about
   }
-  // For q = p + δ, |δ| ≤ r: |q_xy / q_z − p_xy / p_z| ≤ r (p_z + |p_xy|) / (p_z (p_z − r)).
+  // q_x / q_z − p_x / p_z = ((R δ)_x − x (R δ)_z) / (p_z + (R δ)_z), x = p_x / p_z: at most
+  // Σ_i half_i |r_0i − x r_2i| / (p_z − dz); the same for y.
   const double inv_z = 1.0 / p.z();
   const double x = p.x() * inv_z, y = p.y() * inv_z;
-  const double n0 = std::sqrt(x * x + y * y);
-  const double rho = radius_m * (1.0 + n0) / (p.z() - radius_m);
-  if (n0 - rho > cam.r_valid) return outside;
-  if (n0 + rho > cam.r_valid) return Footprint::kMixed;
+  const double inv_near = 1.0 / (p.z() - dz);
+  const double ex = (half.x() * std::abs(r[0] - x * r[6]) + half.y() * std::abs(r[1] - x * r[7]) +
+                     half.z() * std::abs(r[2] - x * r[8])) *
+                    inv_near;
+  const double ey = (half.x() * std::abs(r[3] - y * r[6]) + half.y() * std::abs(r[4] - y * r[7]) +
+                     half.z() * std::abs(r[5] - y * r[8])) *
+                    inv_near;
+  // The rectangle [|x| ± ex] × [|y| ± ey] against the disc where the lens model holds.
+  const double ax = std::abs(x), ay = std::abs(y);
+  const double far = (ax + ex) * (ax + ex) + (ay + ey) * (ay + ey);
+  if (!(far < cam.r2_valid * (1 - 1e-9))) {
+    const double nx = std::max(ax - ex, 0.0), ny = std::max(ay - ey, 0.0);
+    return nx * nx + ny * ny > cam.r2_valid * (1 + 1e-9) ? outside : Footprint::kMixed;
+  }
   double u, v;
   cam.Pixel(x, y, &u, &v);
-  const double reach = cam.f_max * cam.jacobian_bound * rho + kFootprintMarginPx;
-  int x0 = static_cast<int>(std::floor(u - reach + 0.5));
-  int x1 = static_cast<int>(std::floor(u + reach + 0.5));
-  int y0 = static_cast<int>(std::floor(v - reach + 0.5));
-  int y1 = static_cast<int>(std::floor(v + reach + 0.5));
-  if (x1 < 0 || y1 < 0 || x0 >= cam.width_px || y0 >= cam.height_px) return outside;
-  const bool partial = x0 < 0 || y0 < 0 || x1 >= cam.width_px || y1 >= cam.height_px;
-  x0 = std::max(x0, 0);
-  y0 = std::max(y0, 0);
-  x1 = std::min(x1, cam.width_px - 1);
-  y1 = std::min(y1, cam.height_px - 1);
+  const double reach_u = cam.du_dx * ex + cam.du_dy * ey + kFootprintMarginPx;
+  const double reach_v = cam.dv_dx * ex + cam.dv_dy * ey + kFootprintMarginPx;
+  // The pixels floor(u ± reach + 0.5) (likewise v), clipped to the image.
+  const double lo_u = u - reach_u + 0.5, hi_u = u + reach_u + 0.5;
+  const double lo_v = v - reach_v + 0.5, hi_v = v + reach_v + 0.5;
+  if (hi_u < 0 || hi_v < 0 || lo_u >= cam.width_px || lo_v >= cam.height_px) return outside;
+  const bool partial = lo_u < 0 || lo_v < 0 || hi_u >= cam.width_px || hi_v >= cam.height_px;
+  const int x0 = lo_u < 0 ? 0 : static_cast<int>(lo_u);
+  const int y0 = lo_v < 0 ? 0 : static_cast<int>(lo_v);
+  const int x1 = hi_u >= cam.width_px ? cam.width_px - 1 : static_cast<int>(hi_u);
+  const int y1 = hi_v >= cam.height_px ? cam.height_px - 1 : static_cast<int>(hi_v);
+  const Footprint none = partial && ctx.keep_outside ? Footprint::kMixed : Footprint::kBackground;
+  const Footprint all = partial && !ctx.keep_outside ? Footprint::kMixed : Footprint::kForeground;
   const int bx0 = x0 / kBlockPx, bx1 = x1 / kBlockPx, by0 = y0 / kBlockPx, by1 = y1 / kBlockPx;
   const std::uint32_t sum = (*ctx.tables)[c].Sum(bx0, by0, bx1, by1);
-  if ((sum & 0xFFFFu) == 0) {
-    // No foreground on the image; off the image, the policy decides.
-    return partial && ctx.keep_outside ? Footprint::kMixed : Footprint::kBackground;
-  }
-  if (static_cast<int>(sum >> 16) == (bx1 - bx0 + 1) * (by1 - by0 + 1)) {
-    return partial && !ctx.keep_outside ? Footprint::kMixed : Footprint::kForeground;
-  }
+  // No foreground on the image; off the image, the policy decides.
+  if ((sum & 0xFFFFu) == 0) return none;
+  if (static_cast<int>(sum >> 16) == (bx1 - bx0 + 1) * (by1 - by0 + 1)) return all;
   if ((x1 - x0 + 1) * (y1 - y0 + 1) > kExactFootprintPx) return Footprint::kMixed;
   switch (RectangleContent(*(*ctx.masks)[c], x0, y0, x1, y1)) {
-    case Content::kNone:
-      return partial && ctx.keep_outside ? Footprint::kMixed : Footprint::kBackground;
-    case Content::kAll:
-      return partial && !ctx.keep_outside ? Footprint::kMixed : Footprint::kForeground;
+    case Content::kNone: return none;
+    case Content::kAll: return all;
     case Content::kSome: break;
   }
   return Footprint::kMixed;
@@ -378,14 +417,14 @@ void CarveVoxel(CarveContext& ctx, int i, int j, int k, std::uint64_t undecided)
       return;
     }
   }
-  ctx.bits->Set(i, j, k);
+  ctx.SetRun(i, i + 1, j, k);
 }
 
 // Camera c's verdict on a cell; false when it carves the cell (then c is asked first next time).
-bool AskCamera(CarveContext& ctx, int c, const Eigen::Vector3d& centre, double radius_m,
+bool AskCamera(CarveContext& ctx, int c, const Eigen::Vector3d& centre, const Eigen::Vector3d& half,
                std::uint64_t* undecided) {
   ++ctx.footprints;
-  switch (Classify(ctx, c, centre, radius_m)) {
+  switch (Classify(ctx, c, centre, half)) {
     case Footprint::kBackground: ctx.last_carver = c; return false;
     case Footprint::kForeground: *undecided &= ~(std::uint64_t{1} << c); return true;
     case Footprint::kMixed: return true;
@@ -400,22 +439,20 @@ void Descend(CarveContext& ctx, int i0, int j0, int k0, int size, std::uint64_t 
   const int nk = std::min(size, g.dims[2] - k0);
   if (ni <= 0 || nj <= 0 || nk <= 0) return;
   ++ctx.cells;
-  // The sphere around the cell's voxel centres.
+  // The box of the cell's voxel centres: its centre and half extents.
   const Eigen::Vector3d centre =
       g.origin_in_world + g.voxel_m * Eigen::Vector3d(i0 + 0.5 * ni, j0 + 0.5 * nj, k0 + 0.5 * nk);
-  const double radius_m =
-      0.5 * g.voxel_m *
-      std::sqrt(double(ni - 1) * (ni - 1) + double(nj - 1) * (nj - 1) + double(nk - 1) * (nk - 1));
+  const Eigen::Vector3d half = 0.5 * g.voxel_m * Eigen::Vector3d(ni - 1, nj - 1, nk - 1);
   const int first = ctx.last_carver;
   if ((undecided >> first) & 1u) {
-    if (!AskCamera(ctx, first, centre, radius_m, &undecided)) return;
+    if (!AskCamera(ctx, first, centre, half, &undecided)) return;
   }
   for (std::uint64_t m = undecided & ~(std::uint64_t{1} << first); m != 0; m &= m - 1) {
-    if (!AskCamera(ctx, std::countr_zero(m), centre, radius_m, &undecided)) return;
+    if (!AskCamera(ctx, std::countr_zero(m), centre, half, &undecided)) return;
   }
   if (undecided == 0) {
     for (int k = k0; k < k0 + nk; ++k) {
-      for (int j = j0; j < j0 + nj; ++j) ctx.bits->SetRun(i0, i0 + ni, j, k);
+      for (int j = j0; j < j0 + nj; ++j) ctx.SetRun(i0, i0 + ni, j, k);
     }
     return;
   }
@@ -427,11 +464,11 @@ void Descend(CarveContext& ctx, int i0, int j0, int k0, int size, std::uint64_t 
     }
     return;
   }
-  const int half = size / 2;
+  const int child = size / 2;
   for (int dk = 0; dk < 2; ++dk) {
     for (int dj = 0; dj < 2; ++dj) {
       for (int di = 0; di < 2; ++di) {
-        Descend(ctx, i0 + di * half, j0 + dj * half, k0 + dk * half, half, undecided);
+        Descend(ctx, i0 + di * child, j0 + dj * child, k0 + dk * child, child, undecided);
       }
     }
   }
@@ -594,7 +631,36 @@ Result<OccupancyGrid> VisualHull::Carve(const std::vector<const SilhouetteMask*>
   start = Clock::now();
   OccupancyGrid out;
   out.grid = g;
-  bits.ExtractAndClear(&out.occupied);
+  // The set voxels in linear order (k, j, i), from the rows the top cells touched; their words
+  // are cleared for the next carve (the others are clear).
+  std::int64_t count = 0;
+  for (const CarveContext& ctx : contexts) count += ctx.set_bits;
+  out.occupied.resize(count);
+  std::int64_t* occupied = out.occupied.data();
+  for (int k = 0; k < g.dims[2]; ++k) {
+    const int tk = k / kTopCellVoxels, kk = k % kTopCellVoxels;
+    for (int tj = 0; tj < tops[1]; ++tj) {
+      const CarveContext* row_of_tops =
+          contexts.data() + (static_cast<std::size_t>(tk) * tops[1] + tj) * tops[0];
+      std::uint64_t rows = 0;
+      for (int ti = 0; ti < tops[0]; ++ti) rows |= row_of_tops[ti].touched[kk];
+      for (; rows != 0; rows &= rows - 1) {
+        const int jj = std::countr_zero(rows);
+        const int j = tj * kTopCellVoxels + jj;
+        std::uint64_t* words = bits.Row(j, k);
+        const std::int64_t base = (std::int64_t{k} * g.dims[1] + j) * g.dims[0];
+        for (int ti = 0; ti < tops[0]; ++ti) {
+          if (!((row_of_tops[ti].touched[kk] >> jj) & 1u)) continue;
+          for (std::uint64_t word = words[ti]; word != 0; word &= word - 1) {
+            *occupied++ = base + ti * kTopCellVoxels + std::countr_zero(word);
+          }
+          words[ti] = 0;
+        }
+      }
+    }
+  }
+  ENSEMBLE_CHECK(occupied == out.occupied.data() + count,
+                 "the hull's voxel count does not match its bits");
   scratch_->Return(std::move(scratch));
   local.extract_s = SecondsSince(start);
   local.occupied = static_cast<std::int64_t>(out.occupied.size());

@@ -3,8 +3,11 @@
 // the dense carving of the same silhouettes measured in the same run.
 //
 //   hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] [--only VOXEL_M CAMS THREADS]
+//              [--verify]
 //
 // Prints medians over frames × repeats (milliseconds per frame set) and the speed-up over dense.
+// --verify also carves every frame set of every configuration densely (not timed) and fails
+// unless both grids are identical.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -86,12 +89,17 @@ struct Timing {
   double ms = 0;
   double cpu_ms = 0;  // CPU time of all threads: less disturbed by other load than wall time
   double tables_ms = 0;
+  double carve_ms = 0;    // the octree descent and the finest-level tests (HullStats::carve_s)
+  double extract_ms = 0;  // the sorted indices read out (HullStats::extract_s)
   double voxel_tests = 0;
   double occupied = 0;
   double cells = 0;
   double footprints = 0;
   double mesh_ms = 0;  // MeshFromOccupancy of the hull (hierarchical runs only)
 };
+
+bool verify = false;
+int mismatches = 0;
 
 Timing Run(const StudioCalibration& rig, const std::vector<std::vector<SilhouetteMask>>& sets,
            int camera_count, double voxel_m, int threads, int repeats, bool dense) {
@@ -106,7 +114,8 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   options.grid = HullOptions::DefaultGrid(voxel_m);
   options.threads = threads;
   const VisualHull hull = VisualHull::Create(cameras, options).value();
-  std::vector<double> ms, cpu_ms, tables_ms, tests, occupied, cells, footprints, mesh_ms;
+  std::vector<double> ms, cpu_ms, tables_ms, carve_ms, extract_ms, tests, occupied, cells,
+      footprints, mesh_ms;
   for (int r = 0; r < repeats; ++r) {
     for (const auto& set : sets) {
       std::vector<const SilhouetteMask*> masks;
@@ -121,6 +130,8 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
               .count());
       cpu_ms.push_back(CpuMs() - cpu_start);
       tables_ms.push_back(1e3 * stats.tables_s);
+      carve_ms.push_back(1e3 * stats.carve_s);
+      extract_ms.push_back(1e3 * stats.extract_s);
       tests.push_back(static_cast<double>(stats.voxel_tests));
       occupied.push_back(static_cast<double>(grid.occupied.size()));
       if (!dense) {
@@ -130,12 +141,27 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - mesh_start)
                 .count());
       }
+      if (verify && !dense && r == 0 && hull.CarveDense(masks).value().occupied != grid.occupied) {
+        std::fprintf(stderr, "MISMATCH: %.1f mm, %d cameras: the hull differs from the dense one\n",
+                     voxel_m * 1e3, camera_count);
+        ++mismatches;
+      }
       cells.push_back(static_cast<double>(stats.cells_visited));
       footprints.push_back(static_cast<double>(stats.footprint_tests));
     }
   }
-  return {Median(ms),       Median(cpu_ms), Median(tables_ms),  Median(tests),
-          Median(occupied), Median(cells),  Median(footprints), Median(mesh_ms)};
+  Timing t;
+  t.ms = Median(ms);
+  t.cpu_ms = Median(cpu_ms);
+  t.tables_ms = Median(tables_ms);
+  t.carve_ms = Median(carve_ms);
+  t.extract_ms = Median(extract_ms);
+  t.voxel_tests = Median(tests);
+  t.occupied = Median(occupied);
+  t.cells = Median(cells);
+  t.footprints = Median(footprints);
+  t.mesh_ms = Median(mesh_ms);
+  return t;
 }
 
 }  // namespace
@@ -161,10 +187,12 @@ int main(int argc, char** argv) {
       dense = false;
     } else if (arg == "--no-dense") {
       dense = false;
+    } else if (arg == "--verify") {
+      verify = true;
     } else {
       std::fprintf(stderr,
                    "usage: hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] "
-                   "[--only VOXEL_M CAMS THREADS]\n");
+                   "[--only VOXEL_M CAMS THREADS] [--verify]\n");
       return 2;
     }
   }
@@ -175,9 +203,9 @@ int main(int argc, char** argv) {
 
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
-  std::printf("%8s %5s %7s %10s %10s %10s %10s %10s %11s %12s %10s\n", "voxel", "cams", "threads",
-              "hull ms", "cpu ms", "mesh ms", "tables ms", "cells", "footprints", "voxel tests",
-              "occupied");
+  std::printf("%8s %5s %7s %10s %10s %10s %10s %10s %11s %12s %10s %10s %10s\n", "voxel", "cams",
+              "threads", "hull ms", "cpu ms", "mesh ms", "tables ms", "cells", "footprints",
+              "voxel tests", "occupied", "carve ms", "extract ms");
   for (double voxel_m : {0.02, 0.01, 0.005, 0.0025}) {
     for (int cams : {4, 8, 16}) {
       for (int threads : {1, 2}) {
@@ -186,9 +214,11 @@ int main(int argc, char** argv) {
           continue;
         }
         const Timing t = Run(rig, sets, cams, voxel_m, threads, repeats, false);
-        std::printf("%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f\n",
-                    voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.tables_ms, t.cells,
-                    t.footprints, t.voxel_tests, t.occupied);
+        std::printf(
+            "%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f %10.2f "
+            "%10.2f\n",
+            voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.tables_ms, t.cells,
+            t.footprints, t.voxel_tests, t.occupied, t.carve_ms, t.extract_ms);
       }
     }
   }
@@ -202,5 +232,8 @@ int main(int argc, char** argv) {
     std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
                 fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
   }
-  return 0;
+  if (verify) {
+    std::printf("verify: %s\n", mismatches == 0 ? "every hull equals the dense one" : "MISMATCHES");
+  }
+  return mismatches == 0 ? 0 : 1;
 }
