@@ -48,7 +48,7 @@ TEST_P(SeparateTakes, TheTruePlacementSatisfiesEveryConstraintAndAFarOneDoesNot)
   EXPECT_FALSE(unseen.satisfied);
 }
 
-INSTANTIATE_TEST_SUITE_P(Scenarios, SeparateTakes,
+INSTANTIATE_TEST_SUITE_P(EveryKeySegment, SeparateTakes,
                          ::testing::Values(std::pair{"handshake", 0}, std::pair{"highfive", 0},
                                            std::pair{"chambara", 0}, std::pair{"chambara", 1},
                                            std::pair{"chambara", 2}, std::pair{"chambara", 3},
