@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "bench/bench_stats.h"
 #include "calib/calibrate.h"
 #include "calib/observations.h"
 #include "calib/truth_comparison.h"
@@ -21,10 +22,7 @@
 
 namespace {
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
+using ensemble::bench::Median;
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

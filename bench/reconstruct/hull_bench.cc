@@ -19,6 +19,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "bench/bench_stats.h"
 #include "reconstruct/mesh.h"
 #include "reconstruct/visual_hull.h"
 #include "simulators/renderer.h"
@@ -31,16 +32,8 @@ using namespace ensemble::reconstruct;
 
 namespace {
 
-double CpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return 1e3 * t.tv_sec + 1e-6 * t.tv_nsec;
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
+using ensemble::bench::Median;
+using ensemble::bench::ProcessCpuMs;
 
 // Silhouettes of the handshake at `frames`, rendered once and cached.
 std::vector<std::vector<SilhouetteMask>> LoadOrRender(const StudioCalibration& rig,
@@ -122,13 +115,13 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
       for (int i : indices) masks.push_back(&set[i]);
       HullStats stats;
       const auto start = std::chrono::steady_clock::now();
-      const double cpu_start = CpuMs();
+      const double cpu_start = ProcessCpuMs();
       const OccupancyGrid grid =
           (dense ? hull.CarveDense(masks, &stats) : hull.Carve(masks, &stats)).value();
       ms.push_back(
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
               .count());
-      cpu_ms.push_back(CpuMs() - cpu_start);
+      cpu_ms.push_back(ProcessCpuMs() - cpu_start);
       tables_ms.push_back(1e3 * stats.tables_s);
       carve_ms.push_back(1e3 * stats.carve_s);
       extract_ms.push_back(1e3 * stats.extract_s);

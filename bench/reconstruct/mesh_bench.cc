@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_stats.h"
 #include "core/image.h"
 #include "reconstruct/mesh.h"
 #include "reconstruct/texture.h"
@@ -28,16 +29,8 @@ using namespace ensemble::reconstruct;
 
 namespace {
 
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e3 * t.tv_sec + 1e-6 * t.tv_nsec;
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
+using ensemble::bench::Median;
+using ensemble::bench::ThreadCpuMs;
 
 double Min(const std::vector<double>& v) {
   return v.empty() ? 0 : *std::min_element(v.begin(), v.end());

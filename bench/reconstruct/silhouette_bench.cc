@@ -20,10 +20,13 @@
 
 #include <opencv2/core/utility.hpp>
 
+#include "bench/bench_stats.h"
 #include "reconstruct/silhouette.h"
 #include "simulators/studio_sim.h"
 
 namespace {
+
+using ensemble::bench::Median;
 
 using namespace ensemble;
 using reconstruct::BackgroundModel;
@@ -33,11 +36,6 @@ using reconstruct::SilhouetteOptions;
 constexpr int kCameras = 4;  // of the 16-camera ring: 0, 4, 8, 12 (high and low cameras)
 constexpr int kEmptyFrames = 8;
 constexpr int kActionFrames[] = {60, 120, 180};
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 struct Frames {
   std::vector<std::vector<Image>> empty;  // per camera
