@@ -63,28 +63,32 @@ Result<StudioConfig> StageConfig(const DemoOptions& options, const std::filesyst
   return reread;
 }
 
+// The simulator rendering `scenario` with the studio's cameras.
+sim::SimOptions StudioSimOptions(const StudioConfig& config, const std::string& scenario,
+                                 std::uint32_t seed) {
+  sim::SimOptions sim;
+  sim.scenario = scenario;
+  sim.rig.camera_count = static_cast<int>(config.cameras.size());
+  sim.rig.width_px = config.cameras.front().width_px;
+  sim.rig.height_px = config.cameras.front().height_px;
+  sim.pixel_format = config.cameras.front().pixel_format;
+  sim.seed = seed;
+  return sim;
+}
+
 // Stage: the studio calibrated from a take of the ChArUco board moved through the volume and
 // laid on the floor, checked against the simulator's truth; the later stages use this calibration.
 Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioConfig& config,
                                       const std::filesystem::path& out,
                                       StudioCalibration* calibrated) {
   if (!options.calibrate) {
-    sim::RingRigOptions rig;
-    rig.camera_count = static_cast<int>(config.cameras.size());
-    rig.width_px = config.cameras.front().width_px;
-    rig.height_px = config.cameras.front().height_px;
-    ENSEMBLE_ASSIGN_OR_RETURN(*calibrated, sim::MakeRingRig(rig));
+    ENSEMBLE_ASSIGN_OR_RETURN(*calibrated,
+                              sim::MakeRingRig(StudioSimOptions(config, "empty", 0).rig));
     std::cout << "      skipped (--no-calibrate): the simulator's true calibration\n";
     return nlohmann::json{{"calibration", "truth"}};
   }
-  sim::SimOptions sim;
-  sim.scenario = "charuco";
+  sim::SimOptions sim = StudioSimOptions(config, "charuco", options.seed);
   sim.frame_step = options.calib_frame_step;  // 3: 89 board poses, 2.7 GB for 16 cameras
-  sim.rig.camera_count = static_cast<int>(config.cameras.size());
-  sim.rig.width_px = config.cameras.front().width_px;
-  sim.rig.height_px = config.cameras.front().height_px;
-  sim.pixel_format = config.cameras.front().pixel_format;
-  sim.seed = options.seed;
   sim.write_silhouettes = sim.write_occupancy = sim.write_meshes = false;
   const std::string take = (out / "takes" / "charuco").string();
   std::error_code ec;
@@ -151,15 +155,9 @@ Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioCo
 Result<std::vector<std::string>> StageSimulate(const DemoOptions& options,
                                                const StudioConfig& config,
                                                const std::filesystem::path& out) {
-  sim::SimOptions sim;
-  sim.scenario = options.scenario;
+  sim::SimOptions sim = StudioSimOptions(config, options.scenario, options.seed);
   sim.actors = sim::ActorsMode::kSeparate;
   sim.frames = options.frames;
-  sim.rig.camera_count = static_cast<int>(config.cameras.size());
-  sim.rig.width_px = config.cameras.front().width_px;
-  sim.rig.height_px = config.cameras.front().height_px;
-  sim.pixel_format = config.cameras.front().pixel_format;
-  sim.seed = options.seed;
   const std::string dir = (out / "takes" / options.scenario).string();
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);  // the demo's own output from an earlier run
@@ -325,14 +323,8 @@ Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const Studio
     std::cout << "      skipped (--no-reconstruct)\n";
     return nlohmann::json{{"reconstruction", "skipped"}};
   }
-  sim::SimOptions empty;
-  empty.scenario = "empty";
+  sim::SimOptions empty = StudioSimOptions(config, "empty", options.seed);
   empty.frames = 10;
-  empty.rig.camera_count = static_cast<int>(config.cameras.size());
-  empty.rig.width_px = config.cameras.front().width_px;
-  empty.rig.height_px = config.cameras.front().height_px;
-  empty.pixel_format = config.cameras.front().pixel_format;
-  empty.seed = options.seed;
   empty.write_silhouettes = empty.write_occupancy = empty.write_meshes = false;
   const std::string empty_dir = (out / "takes" / "empty").string();
   std::error_code ec;
