@@ -30,12 +30,18 @@ Status GazeCone::Validate() const {
   return Status::Ok();
 }
 
+ConeTest::ConeTest(const GazeCone& cone)
+    : apex_(cone.apex_in_world),
+      axis_(cone.axis_in_world.normalized()),
+      cos2_(std::pow(std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180.0), 2)),
+      height_m_(cone.height_m),
+      apex_f_(apex_.cast<float>()),
+      axis_f_(axis_.cast<float>()),
+      cos2_f_(static_cast<float>(cos2_)),
+      height_f_(static_cast<float>(height_m_)) {}
+
 bool GazeCone::Contains(const Eigen::Vector3d& p) const {
-  const Eigen::Vector3d axis = axis_in_world.normalized();
-  const Eigen::Vector3d d = p - apex_in_world;
-  const double along = d.dot(axis);
-  if (along < 0 || along > height_m) return false;
-  return along >= std::cos(0.5 * aperture_deg * std::numbers::pi / 180.0) * d.norm();
+  return ConeTest(*this).Contains(p);
 }
 
 Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCone& cone) {
@@ -56,12 +62,13 @@ Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCon
     box.extend(hi);
   }
   const VoxelRange range = VoxelRangeOf(grid, box);
+  const ConeTest test(cone);
   OccupancyGrid out;
   out.grid = grid;
   for (int k = range.lo[2]; k <= range.hi[2]; ++k) {
     for (int j = range.lo[1]; j <= range.hi[1]; ++j) {
       for (int i = range.lo[0]; i <= range.hi[0]; ++i) {
-        if (cone.Contains(grid.Centre(i, j, k))) out.occupied.push_back(grid.Linear(i, j, k));
+        if (test.Contains(grid.Centre(i, j, k))) out.occupied.push_back(grid.Linear(i, j, k));
       }
     }
   }
@@ -133,7 +140,7 @@ Result<ActionHistoryVolume> ActionHistoryVolume::Build(std::span<const Occupancy
   }
   if (!ahv.voxels_.empty())
     ahv.offsets_.push_back(static_cast<std::uint32_t>(ahv.intervals_.size()));
-  ahv.ComputeRoot();
+  ahv.ComputeRootAndBounds();
   return ahv;
 }
 
@@ -163,13 +170,19 @@ OccupancyGrid ActionHistoryVolume::OccupiedAt(int frame) const {
   return out;
 }
 
-void ActionHistoryVolume::ComputeRoot() {
+void ActionHistoryVolume::ComputeRootAndBounds() {
   root_in_world_.setZero();
+  index_min_ = grid_.dims;
+  index_max_ = {-1, -1, -1};
   if (voxels_.empty()) return;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (std::int64_t v : voxels_) {
-    const auto [i, j, k] = grid_.Unlinear(v);
-    sum += grid_.Centre(i, j, k);
+    const std::array<int, 3> ijk = grid_.Unlinear(v);
+    for (int d = 0; d < 3; ++d) {
+      index_min_[d] = std::min(index_min_[d], ijk[d]);
+      index_max_[d] = std::max(index_max_[d], ijk[d]);
+    }
+    sum += grid_.Centre(ijk[0], ijk[1], ijk[2]);
   }
   root_in_world_ = sum / static_cast<double>(voxels_.size());
 }
@@ -209,7 +222,7 @@ ActionHistoryVolume ActionHistoryVolume::Transformed(const FloorTransform& trans
   }
   if (!out.voxels_.empty())
     out.offsets_.push_back(static_cast<std::uint32_t>(out.intervals_.size()));
-  out.ComputeRoot();
+  out.ComputeRootAndBounds();
   if (dropped_voxels) *dropped_voxels = dropped;
   return out;
 }

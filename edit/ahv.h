@@ -8,6 +8,7 @@
 // stretched to a common length (temporal alignment).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <set>
@@ -49,6 +50,29 @@ struct GazeCone {
 
   Status Validate() const;
   bool Contains(const Eigen::Vector3d& p_in_world) const;
+};
+
+// A cone's containment test with its constants computed once, for loops over many points.
+class ConeTest {
+ public:
+  explicit ConeTest(const GazeCone& cone);
+  bool Contains(const Eigen::Vector3d& p_in_world) const {
+    const Eigen::Vector3d d = p_in_world - apex_;
+    const double along = d.dot(axis_);
+    return along >= 0 && along <= height_m_ && along * along >= cos2_ * d.squaredNorm();
+  }
+  // The same in single precision, for the placement search's inner loop.
+  bool Contains(const Eigen::Vector3f& p_in_world) const {
+    const Eigen::Vector3f d = p_in_world - apex_f_;
+    const float along = d.dot(axis_f_);
+    return along >= 0 && along <= height_f_ && along * along >= cos2_f_ * d.squaredNorm();
+  }
+
+ private:
+  Eigen::Vector3d apex_, axis_;
+  double cos2_, height_m_;
+  Eigen::Vector3f apex_f_, axis_f_;
+  float cos2_f_, height_f_;
 };
 
 // The voxels of `grid` whose centres lie inside the cone.
@@ -98,6 +122,9 @@ class ActionHistoryVolume {
   // The root node C: the centroid of the AEV's voxel centres (the origin when empty), and its
   // projection on the floor (z = 0).
   const Eigen::Vector3d& root_in_world() const { return root_in_world_; }
+  // The voxel index bounds of the AEV (inclusive; lo > hi when empty).
+  const std::array<int, 3>& index_min() const { return index_min_; }
+  const std::array<int, 3>& index_max() const { return index_max_; }
   Eigen::Vector2d RootOnFloor() const { return root_in_world_.head<2>(); }
 
   double NormalizedTime(int frame) const { return double(frame) / duration_frames_; }
@@ -109,7 +136,7 @@ class ActionHistoryVolume {
                                   std::int64_t* dropped_voxels = nullptr) const;
 
  private:
-  void ComputeRoot();
+  void ComputeRootAndBounds();
 
   VoxelGridSpec grid_;
   int duration_frames_ = 0;
@@ -117,6 +144,7 @@ class ActionHistoryVolume {
   std::vector<std::uint32_t> offsets_{0};  // voxels_.size() + 1 entries into intervals_
   std::vector<FrameInterval> intervals_;
   Eigen::Vector3d root_in_world_ = Eigen::Vector3d::Zero();
+  std::array<int, 3> index_min_{0, 0, 0}, index_max_{-1, -1, -1};
 };
 
 }  // namespace ensemble::edit

@@ -58,13 +58,10 @@ void ForEachContactPair(const ActionHistoryVolume& a, const ActionHistoryVolume&
   const VoxelGridSpec& g = a.grid();
   const bool moved = !b_moved.IsIdentity();
   const FloorTransform to_b = b_moved.Inverse();
-  std::array<int, 3> lo{g.dims[0], g.dims[1], g.dims[2]}, hi{-1, -1, -1};
-  for (std::int64_t v : b.voxels()) {
-    const auto ijk = g.Unlinear(v);
-    for (int d = 0; d < 3; ++d) {
-      lo[d] = std::min(lo[d], ijk[d] - reach);
-      hi[d] = std::max(hi[d], ijk[d] + reach);
-    }
+  std::array<int, 3> lo = b.index_min(), hi = b.index_max();
+  for (int d = 0; d < 3; ++d) {
+    lo[d] -= reach;
+    hi[d] += reach;
   }
   for (std::size_t ia = 0; ia < a.voxels().size(); ++ia) {
     std::array<int, 3> at = g.Unlinear(a.voxels()[ia]);

@@ -43,17 +43,12 @@ GazeCone Moved(const GazeCone& cone, const FloorTransform& t) {
   return out;
 }
 
-// Whether some centre lies in the cone: the cone's constants once, then a few multiplications
-// per centre (the visibility test runs over every voxel of a body at every frame).
+// Whether some centre lies in the cone (the visibility test runs over every voxel of a body at
+// every frame).
 bool SeesAny(const GazeCone& cone, const std::vector<Eigen::Vector3f>& centres) {
-  const Eigen::Vector3f apex = cone.apex_in_world.cast<float>();
-  const Eigen::Vector3f axis = cone.axis_in_world.normalized().cast<float>();
-  const float c = static_cast<float>(std::cos(0.5 * cone.aperture_deg * std::numbers::pi / 180));
-  const float cos2 = c * c, height = static_cast<float>(cone.height_m);
+  const ConeTest test(cone);
   for (const Eigen::Vector3f& p : centres) {
-    const Eigen::Vector3f d = p - apex;
-    const float along = d.dot(axis);
-    if (along >= 0 && along <= height && along * along >= cos2 * d.squaredNorm()) return true;
+    if (test.Contains(p)) return true;
   }
   return false;
 }
