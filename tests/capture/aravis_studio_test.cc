@@ -33,13 +33,23 @@ double Seconds(const char* variable, double fallback) {
   return value != nullptr ? std::atof(value) : fallback;
 }
 
+// Where takes are recorded: these tests check the capture path, not the disk, whose buffered
+// writes ran at 120-210 MB/s on CI's machines, at or under the 123 MB/s of 16 VGA cameras at
+// 25 Hz (bench/capture/throughput_bench measures the recorder against the disk). So RAM
+// (/dev/shm) when it has room for the largest take here (3.7 GB), else the temporary directory.
+fs::path TakeRoot() {
+  std::error_code error;
+  const fs::space_info shm = fs::space("/dev/shm", error);
+  if (!error && shm.available >= (std::uintmax_t{6} << 30)) return "/dev/shm";
+  return fs::temp_directory_path();
+}
+
 class AravisStudio : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!testing::IsRoot()) GTEST_SKIP() << "adding loopback addresses needs root";
-    dir_ = fs::temp_directory_path() /
-           ("ensemble-aravis-" + std::to_string(::getpid()) + "-" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = TakeRoot() / ("ensemble-aravis-" + std::to_string(::getpid()) + "-" +
+                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
   }
   void TearDown() override {
@@ -191,6 +201,7 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double f
   EXPECT_EQ(report.assembly.late_frames, 0);
   // Start-up (warm-up of 8 frames, 16 streams opening) and the stop take under a second; the
   // rest of the time every trigger is a set.
+  EXPECT_EQ(report.frame_sets_not_recorded, 0) << "the recorder did not keep up with the disk";
   EXPECT_EQ(report.frame_sets_recorded,
             report.assembly.complete_sets + report.assembly.incomplete_sets);
   EXPECT_GE(report.frame_sets_recorded, static_cast<std::int64_t>(fps * (seconds - 1)));
@@ -231,8 +242,8 @@ TEST_F(AravisStudio, SixteenCamerasVgaEverySetCompleteAndRecordedBitExactly) {
   RunPatternStudioAndCheckIt(2, 16, 640, 480, 25, Seconds("ENSEMBLE_ARAVIS_STUDIO_S", 30));
 }
 
-// At 10 Hz (77 MB/s): buffered writes to this machine's disk run at 130-210 MB/s, short of the
-// 192 MB/s of 25 Hz, which the recorder's throughput is measured against in bench/capture.
+// At 10 Hz (77 MB/s), which also fits the disk where /dev/shm lacks room: 25 Hz (192 MB/s) is
+// measured against the disk in bench/capture.
 TEST_F(AravisStudio, FourCamerasUxgaBayerEverySetCompleteAndRecordedBitExactly) {
   RunPatternStudioAndCheckIt(20, 4, 1600, 1200, 10, Seconds("ENSEMBLE_ARAVIS_UXGA_S", 30));
 }
