@@ -22,8 +22,11 @@
 #include "core/time.h"
 #include "core/transport.h"
 #include "core/wire.h"
+#include "edit/editor.h"
+#include "edit/spec.h"
 #include "reconstruct/pipeline.h"
 #include "reconstruct/truth_comparison.h"
+#include "simulators/edit_spec_writer.h"
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 
@@ -390,6 +393,61 @@ Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const Studio
                         {"captured_failures", captured.failures}};
 }
 
+// Stage: the two separately captured actors composed into one interaction by the edit spec the
+// simulator writes for them (takes as captured: the baseline is their random offsets), checked:
+// every key segment's constraints hold in the output, and the dynamics are kept.
+Result<nlohmann::json> StageEdit(const DemoOptions& options, const StudioConfig& config,
+                                 const std::filesystem::path& out) {
+  sim::SimOptions sim = StudioSimOptions(config, options.scenario, options.seed);
+  sim.actors = sim::ActorsMode::kSeparate;
+  sim.frames = options.frames;
+  const sim::Scenario& scenario = *sim::FindScenario(options.scenario);
+  const std::string takes = (out / "takes" / options.scenario).string();
+  ENSEMBLE_ASSIGN_OR_RETURN(const std::string spec_path,
+                            sim::WriteEditSpec(scenario, sim::PlanTakes(scenario, sim), takes));
+  ENSEMBLE_ASSIGN_OR_RETURN(const edit::EditSpec spec, edit::ReadEditSpec(spec_path));
+  edit::EditOptions edit_options;
+  edit_options.progress = [](const std::string& stage, int done, int total) {
+    std::cout << "      " << stage << " " << done << "/" << total << std::endl;
+  };
+  const auto start = std::chrono::steady_clock::now();
+  ENSEMBLE_ASSIGN_OR_RETURN(const edit::EditResult result, edit::RunEdit(spec, edit_options));
+  const double edit_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const std::string edit_dir = (out / "edit").string();
+  ENSEMBLE_RETURN_IF_ERROR(edit::WriteEditOutputs(spec, result, edit_dir));
+  nlohmann::json segments = nlohmann::json::array();
+  for (const edit::KeySegmentOutcome& k : result.key_segments) {
+    std::cout << "      " << k.name << " (" << k.type << "): " << k.accepted_samples
+              << " placements accepted of " << k.tests_run << " tested; the baseline "
+              << (k.baseline_satisfied ? "satisfies it" : "violates it: " + k.baseline_failed)
+              << "\n";
+    if (!k.constraints_satisfied) {
+      return Internal("key segment '" + k.name + "' fails in the output: " + k.failed);
+    }
+    segments.push_back({{"name", k.name},
+                        {"accepted_samples", k.accepted_samples},
+                        {"tests_run", k.tests_run},
+                        {"baseline_satisfied", k.baseline_satisfied}});
+  }
+  for (const auto* m : {&result.metrics_a, &result.metrics_b}) {
+    // The paper's Table 4 figures: the edit moves actors, not their dynamics.
+    if (std::abs(m->avg_dotv) >= 2.0 || m->avg_dorv >= 0.25) {
+      return Internal("the edit changed an actor's dynamics beyond Table 4's bounds: " +
+                      m->ToJson().dump());
+    }
+  }
+  std::cout << "      " << result.a.size() << " frames edited in " << edit_s << " s; report in "
+            << edit_dir << "/report.html\n";
+  return nlohmann::json{{"spec", spec_path},
+                        {"out", edit_dir},
+                        {"seconds", edit_s},
+                        {"frames", result.a.size()},
+                        {"key_segments", segments},
+                        {"A", result.metrics_a.ToJson()},
+                        {"B", result.metrics_b.ToJson()}};
+}
+
 int RunDemo(const DemoOptions& options) {
   const sim::Scenario* scenario = sim::FindScenario(options.scenario);
   if (scenario == nullptr || scenario->kind != sim::SceneKind::kInteraction) {
@@ -404,7 +462,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 7;
+  constexpr int kStages = 8;
   int stage = 0;
   nlohmann::json summary;
   // Runs one stage: its title, its result into the summary under `key`, or the failure.
@@ -440,11 +498,14 @@ int RunDemo(const DemoOptions& options) {
           "capture", [&] { return StageCapture(*config, takes.front(), calibration, out); }) &&
       run("frame transport (wire format over ZeroMQ)", "transport",
           [&] { return StageTransport(takes.front()); }) &&
-      run("reconstruction: silhouettes -> visual hull -> coloured meshes", "reconstruction", [&] {
-        return StageReconstruct(options, *config, out, takes.front(),
-                                summary["capture"]["take"].get<std::string>(),
-                                options.calibrate ? (out / "calibration.yaml").string() : "");
-      });
+      run("reconstruction: silhouettes -> visual hull -> coloured meshes", "reconstruction",
+          [&] {
+            return StageReconstruct(options, *config, out, takes.front(),
+                                    summary["capture"]["take"].get<std::string>(),
+                                    options.calibrate ? (out / "calibration.yaml").string() : "");
+          }) &&
+      run("edit: the separately captured actors composed into one interaction", "edit",
+          [&] { return StageEdit(options, *config, out); });
   if (!passed) return kExitFailure;
   std::ofstream((out / "demo.json").string()) << summary.dump(2) << "\n";
   std::cout << "demo: all stages passed; summary in " << (out / "demo.json").string() << "\n";

@@ -6,6 +6,7 @@
 
 #include "apps/commands.h"
 #include "core/studio_config.h"
+#include "simulators/edit_spec_writer.h"
 #include "simulators/scene_spec.h"
 #include "simulators/studio_sim.h"
 
@@ -23,6 +24,7 @@ struct RenderFlags {
   std::string backdrop = "uniform";
   std::string out;
   bool no_truth_frames = false;
+  bool write_edit_spec = false;
 };
 
 // One line of progress on stderr, at most once a second, with an ETA.
@@ -91,10 +93,28 @@ int RunRender(RenderFlags& flags) {
   o.pixel_format = *format;
   o.look.backdrop =
       flags.backdrop == "green" ? sim::Backdrop::kChromaGreen : sim::Backdrop::kUniform;
+  if (flags.write_edit_spec && o.actors != sim::ActorsMode::kSeparate) {
+    std::cerr << "ensemble sim render: --write-edit-spec is for two separately captured takes: "
+                 "add --actors separate\n";
+    return kExitUsage;
+  }
+  if (flags.write_edit_spec && flags.no_truth_frames) {
+    std::cerr << "ensemble sim render: --write-edit-spec needs the per-frame truth occupancy and "
+                 "meshes the spec points at: drop --no-truth-frames\n";
+    return kExitUsage;
+  }
   if (flags.no_truth_frames) o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
   if (Status s = o.Validate(); !s.ok()) {
     std::cerr << "ensemble sim render: " << s.message() << "\n";
     return kExitUsage;
+  }
+  if (flags.write_edit_spec) {
+    // Before rendering: a spec that cannot be written (a take cut short) fails at once.
+    const sim::Scenario& scenario = *sim::FindScenario(o.scenario);
+    if (const auto text = sim::EditSpecYaml(scenario, sim::PlanTakes(scenario, o)); !text.ok()) {
+      std::cerr << "ensemble sim render: --write-edit-spec: " << text.status().message() << "\n";
+      return kExitUsage;
+    }
   }
   Progress progress;
   const auto summary = sim::RenderTakes(o, flags.out, std::ref(progress));
@@ -105,6 +125,15 @@ int RunRender(RenderFlags& flags) {
   for (const auto& dir : summary->take_dirs)
     std::cout << "wrote take " << dir << " (truth in " << dir << "/truth)\n";
   std::cout << summary->frames_written << " frame sets in " << summary->seconds << " s\n";
+  if (flags.write_edit_spec) {
+    const sim::Scenario& scenario = *sim::FindScenario(o.scenario);
+    const auto spec = sim::WriteEditSpec(scenario, sim::PlanTakes(scenario, o), flags.out);
+    if (!spec.ok()) {
+      std::cerr << "ensemble sim render: " << spec.status().message() << "\n";
+      return kExitFailure;
+    }
+    std::cout << "wrote edit spec " << *spec << " (the truth's key segments of takes A and B)\n";
+  }
   return kExitOk;
 }
 
@@ -172,6 +201,10 @@ void RegisterSimCommand(CLI::App& app, RunFn* run) {
   render->add_flag(
       "--no-truth-frames", flags->no_truth_frames,
       "Skip per-frame truth images, occupancy and meshes (truth.json is still written)");
+  render->add_flag("--write-edit-spec", flags->write_edit_spec,
+                   "With --actors separate: also write DIR/edit.yaml, an edit spec of takes A and "
+                   "B for `ensemble edit` (the truth's key segments at each take's frames, "
+                   "interest and never-touch parts, identity baseline)");
   render->add_option("--seed", o.seed, "Seed of the rig, the offsets and the noise")
       ->capture_default_str();
   render->add_option("--threads", o.threads, "Render threads (0: one per core)")

@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   apps::RegisterCaptureCommand(app, &run);
   apps::RegisterConfigCommand(app, &run);
   apps::RegisterDemoCommand(app, &run);
+  apps::RegisterEditCommand(app, &run);
   apps::RegisterReconstructCommand(app, &run);
   apps::RegisterSimCommand(app, &run);
   apps::RegisterStatusCommand(app, &run);

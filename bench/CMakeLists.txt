@@ -29,3 +29,7 @@ target_link_libraries(mesh_bench PRIVATE ensemble_reconstruct ensemble_simulator
 add_executable(search_bench edit/search_bench.cc)
 ensemble_target_defaults(search_bench)
 target_link_libraries(search_bench PRIVATE ensemble_edit ensemble_simulators)
+
+add_executable(edit_bench edit/edit_bench.cc)
+ensemble_target_defaults(edit_bench)
+target_link_libraries(edit_bench PRIVATE ensemble_edit ensemble_simulators)

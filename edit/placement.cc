@@ -62,11 +62,31 @@ FloorTransform PlaceB(const FloorPose& a, const FloorPose& b, const RelativePlac
   const double towards_b = a.facing_rad + p.theta_a_rad;
   const Eigen::Vector2d root_b =
       a.root_m + p.distance_m * Eigen::Vector2d(std::cos(towards_b), std::sin(towards_b));
-  const double facing_b = towards_b + std::numbers::pi - p.theta_b_rad;
+  return TransformBetween(b, {root_b, towards_b + std::numbers::pi - p.theta_b_rad});
+}
+
+FloorTransform TransformBetween(const FloorPose& from, const FloorPose& to) {
   FloorTransform t;
-  t.pivot_on_floor = b.root_m;
-  t.yaw_rad = WrapAngle(facing_b - b.facing_rad);
-  t.translation_m = root_b - b.root_m;
+  t.pivot_on_floor = from.root_m;
+  t.yaw_rad = WrapAngle(to.facing_rad - from.facing_rad);
+  t.translation_m = to.root_m - from.root_m;
+  return t;
+}
+
+FloorPose Moved(const FloorTransform& transform, const FloorPose& pose) {
+  const Eigen::Vector3d root = transform.Apply({pose.root_m.x(), pose.root_m.y(), 0});
+  return {root.head<2>(), WrapAngle(pose.facing_rad + transform.yaw_rad)};
+}
+
+FloorTransform Compose(const FloorTransform& second, const FloorTransform& first) {
+  // second(first(p)) = R2 R1 (p − p1) + R2 (p1 + t1 − p2) + p2 + t2.
+  FloorTransform t;
+  t.yaw_rad = WrapAngle(first.yaw_rad + second.yaw_rad);
+  t.pivot_on_floor = first.pivot_on_floor;
+  const Eigen::Vector3d p1_moved =
+      second.Apply({first.pivot_on_floor.x() + first.translation_m.x(),
+                    first.pivot_on_floor.y() + first.translation_m.y(), 0});
+  t.translation_m = p1_moved.head<2>() - first.pivot_on_floor;
   return t;
 }
 

@@ -46,6 +46,13 @@ struct RelativePlacement {
 // The placement of two poses (angles wrapped to (−π, π]).
 RelativePlacement PlacementOf(const FloorPose& a, const FloorPose& b);
 
+// The floor transform that turns `from` into `to` (about from's root, then the move).
+FloorTransform TransformBetween(const FloorPose& from, const FloorPose& to);
+// A pose moved by a floor transform.
+FloorPose Moved(const FloorTransform& transform, const FloorPose& pose);
+// `first`, then `second`, as one floor transform (about first's pivot).
+FloorTransform Compose(const FloorTransform& second, const FloorTransform& first);
+
 // Keeping A where it is, the floor transform that moves B (now at `b`) to `placement`.
 FloorTransform PlaceB(const FloorPose& a, const FloorPose& b, const RelativePlacement& placement);
 

@@ -6,7 +6,7 @@ add_library(ensemble_simulators
 )
 ensemble_target_defaults(ensemble_simulators)
 target_link_libraries(ensemble_simulators PUBLIC ensemble_core)
-target_sources(ensemble_simulators PRIVATE renderer.cc scene_spec.cc sim_camera.cc studio_sim.cc textures.cc
+target_sources(ensemble_simulators PRIVATE edit_spec_writer.cc renderer.cc scene_spec.cc sim_camera.cc studio_sim.cc textures.cc
                                            trigger_box_sim.cc)
 target_link_libraries(ensemble_simulators PUBLIC ensemble_capture)
 target_link_libraries(ensemble_simulators PUBLIC opencv_aruco opencv_imgcodecs)

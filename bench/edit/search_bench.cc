@@ -87,7 +87,25 @@ int Main(int argc, char** argv) {
       } else {
         std::printf(" %8s %7s %5s ", "-", "-", "-");
       }
-      std::printf(" %6s %9.0f\n", truth_in ? "yes" : "NO", fast.tests_run / fast_s);
+      std::printf(" %6s %9.0f", truth_in ? "yes" : "NO", fast.tests_run / fast_s);
+      // Where the truth lies in the accepted region: its centroid's offset and the region's
+      // extent per axis (cm, °), which bound how well any choice among the accepted can do.
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero(), lo = Eigen::Vector3d::Constant(1e9),
+                      hi = Eigen::Vector3d::Constant(-1e9);
+      for (const auto& index : fast.accepted) {
+        const RelativePlacement p = space.At(index);
+        const Eigen::Vector3d v(100 * (p.distance_m - truth.distance_m),
+                                (p.theta_a_rad - truth.theta_a_rad) * 180 / M_PI,
+                                (p.theta_b_rad - truth.theta_b_rad) * 180 / M_PI);
+        sum += v;
+        lo = lo.cwiseMin(v);
+        hi = hi.cwiseMax(v);
+      }
+      const Eigen::Vector3d c = sum / std::max<std::size_t>(1, fast.accepted.size());
+      std::printf(
+          "  centroid-truth %+5.1f cm %+5.1f° %+5.1f°  extent L %+.0f..%+.0f cm, θA "
+          "%+.0f..%+.0f°, θB %+.0f..%+.0f°\n",
+          c.x(), c.y(), c.z(), lo.x(), hi.x(), lo.y(), hi.y(), lo.z(), hi.z());
     }
   }
   std::printf("(! after the ratio: the two searches accepted different samples)\n");
