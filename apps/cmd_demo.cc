@@ -394,17 +394,32 @@ Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const Studio
 }
 
 // Stage: the two separately captured actors composed into one interaction by the edit spec the
-// simulator writes for them (takes as captured: the baseline is their random offsets), checked:
+// simulator writes for them, from a rough initial placement (the truth 0.2 m and 10° off), checked:
 // every key segment's constraints hold in the output, and the dynamics are kept.
 Result<nlohmann::json> StageEdit(const DemoOptions& options, const StudioConfig& config,
                                  const std::filesystem::path& out) {
+  // The editor reads the takes' truth (occupancy, gaze, meshes) and needs every key segment: the
+  // whole scenario, whatever --frames is, rendered through two small cameras.
   sim::SimOptions sim = StudioSimOptions(config, options.scenario, options.seed);
   sim.actors = sim::ActorsMode::kSeparate;
-  sim.frames = options.frames;
+  sim.rig.camera_count = 2;
+  sim.rig.width_px = 64;
+  sim.rig.height_px = 48;
+  sim.write_silhouettes = false;
   const sim::Scenario& scenario = *sim::FindScenario(options.scenario);
-  const std::string takes = (out / "takes" / options.scenario).string();
+  const std::string takes = (out / "takes" / (options.scenario + "-whole")).string();
+  std::error_code ec;
+  std::filesystem::remove_all(takes, ec);  // the demo's own output from an earlier run
+  ENSEMBLE_ASSIGN_OR_RETURN(const sim::RenderSummary rendered,
+                            sim::RenderTakes(sim, takes, nullptr));
+  std::cout << "      the whole scenario's truth: " << rendered.frames_written << " frames in "
+            << rendered.seconds << " s, " << takes << "\n";
+  // The director's initial placement: the truth, 0.2 m and 10° off.
+  const std::vector<sim::TakePlan> plans = sim::PlanTakes(scenario, sim);
+  const sim::EditSpecBaseline guess = sim::TrueEditSpecBaseline(
+      plans, 10, Eigen::Vector2d(0.2 * std::cos(0.7), 0.2 * std::sin(0.7)));
   ENSEMBLE_ASSIGN_OR_RETURN(const std::string spec_path,
-                            sim::WriteEditSpec(scenario, sim::PlanTakes(scenario, sim), takes));
+                            sim::WriteEditSpec(scenario, plans, takes, guess));
   ENSEMBLE_ASSIGN_OR_RETURN(const edit::EditSpec spec, edit::ReadEditSpec(spec_path));
   edit::EditOptions edit_options;
   edit_options.progress = [](const std::string& stage, int done, int total) {

@@ -21,6 +21,7 @@ struct EditFlags {
   int render_every = 50;
   bool exhaustive = false;
   bool no_meshes = false;
+  bool check_baseline = false;
 };
 
 int Fail(const Status& status) {
@@ -40,8 +41,20 @@ int Run(const EditFlags& flags) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     std::fprintf(stderr, "edit: %s %d/%d (%.1f s)\n", stage.c_str(), done, total, s);
   };
+  options.baseline_only = flags.check_baseline;
   Result<edit::EditResult> result = edit::RunEdit(*spec, options);
   if (!result.ok()) return Fail(result.status());
+  if (flags.check_baseline) {
+    int satisfied = 0;
+    for (const edit::KeySegmentOutcome& k : result->key_segments) {
+      satisfied += k.baseline_satisfied;
+      std::printf("  %-16s %-5s at the baseline: %s\n", k.name.c_str(), k.type.c_str(),
+                  k.baseline_satisfied ? "satisfied" : k.baseline_failed.c_str());
+    }
+    std::printf("the baseline satisfies %d of %zu key segments\n", satisfied,
+                result->key_segments.size());
+    return satisfied == static_cast<int>(result->key_segments.size()) ? kExitOk : kExitFailure;
+  }
   edit::EditOutputOptions out;
   out.render_every = flags.render_every;
   out.write_meshes = !flags.no_meshes;
@@ -82,7 +95,7 @@ void RegisterEditCommand(CLI::App& app, RunFn* run) {
   cmd->add_option("--spec", flags->spec_path, "The edit spec (YAML; see edit/spec.h)")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("--out", flags->out_dir, "Output directory")->required();
+  cmd->add_option("--out", flags->out_dir, "Output directory (not needed with --check-baseline)");
   cmd->add_option("--threads", flags->threads, "Threads for loading")
       ->check(CLI::Range(1, 64))
       ->capture_default_str();
@@ -94,7 +107,13 @@ void RegisterEditCommand(CLI::App& app, RunFn* run) {
                 "Also search every placement exhaustively, to compare with coarse to fine "
                 "(metrics.json)");
   cmd->add_flag("--no-meshes", flags->no_meshes, "Do not write the combined meshes");
-  cmd->callback([run, flags] { *run = [flags] { return Run(*flags); }; });
+  cmd->add_flag("--check-baseline", flags->check_baseline,
+                "Only test the spec's initial placement against every key segment's constraints "
+                "(exit 0 when it satisfies them all); writes nothing");
+  cmd->callback([run, flags] {
+    if (flags->out_dir.empty() && !flags->check_baseline) throw CLI::RequiredError("--out");
+    *run = [flags] { return Run(*flags); };
+  });
 }
 
 }  // namespace ensemble::apps

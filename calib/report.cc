@@ -16,6 +16,8 @@
 #include <Eigen/Eigenvalues>
 #include <nlohmann/json.hpp>
 
+#include "core/html.h"
+
 namespace ensemble::calib {
 
 namespace fs = std::filesystem;
@@ -118,22 +120,6 @@ namespace {
 // ---------------------------------------------------------------------------------------------
 // Text.
 
-std::string Escape(std::string_view text) {
-  std::string out;
-  out.reserve(text.size());
-  for (const char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 // `value` with `decimals` digits after the point; "—" for a value that is not a number.
 std::string Fixed(double value, int decimals) {
   if (!std::isfinite(value)) return "—";
@@ -188,7 +174,7 @@ class Svg {
   Svg(std::string_view css_class, double width, double height, std::string_view label) {
     out_ << "<svg class=\"" << css_class << "\" xmlns=\"http://www.w3.org/2000/svg\" width=\""
          << Num(width) << "\" height=\"" << Num(height) << "\" viewBox=\"0 0 " << Num(width) << ' '
-         << Num(height) << "\" role=\"img\" aria-label=\"" << Escape(label) << "\">\n";
+         << Num(height) << "\" role=\"img\" aria-label=\"" << HtmlEscape(label) << "\">\n";
   }
 
   // `tooltip` becomes the element's <title>, which browsers show on hover without any script.
@@ -224,7 +210,7 @@ class Svg {
   void Text(double x, double y, std::string_view text, std::string_view css_class = {},
             std::string_view anchor = "start") {
     out_ << "<text x=\"" << Num(x) << "\" y=\"" << Num(y) << "\" text-anchor=\"" << anchor << '"'
-         << ClassAttribute(css_class) << '>' << Escape(text) << "</text>\n";
+         << ClassAttribute(css_class) << '>' << HtmlEscape(text) << "</text>\n";
   }
 
   std::string Finish() {
@@ -243,19 +229,19 @@ class Svg {
     if (tooltip.empty()) {
       out_ << "/>\n";
     } else {
-      out_ << "><title>" << Escape(tooltip) << "</title></" << tag << ">\n";
+      out_ << "><title>" << HtmlEscape(tooltip) << "</title></" << tag << ">\n";
     }
   }
 
   std::ostringstream out_;
 };
 
-// An HTML table; cells are HTML (escape text with Escape()), headers are text.
+// An HTML table; cells are HTML (escape text with HtmlEscape()), headers are text.
 class HtmlTable {
  public:
   explicit HtmlTable(const std::vector<std::string>& headers) {
     out_ << "<table>\n<thead><tr>";
-    for (const std::string& h : headers) out_ << "<th>" << Escape(h) << "</th>";
+    for (const std::string& h : headers) out_ << "<th>" << HtmlEscape(h) << "</th>";
     out_ << "</tr></thead>\n<tbody>\n";
   }
   // A cell is {html, css class}; the class may be empty.
@@ -450,7 +436,8 @@ std::string FindingsSection(const Figures& f) {
   if (r.calibration.cameras.empty()) problems.push_back("No camera was calibrated.");
   if (!f.unconnected_names.empty()) {
     std::vector<std::string> names;
-    for (const std::string& n : f.unconnected_names) names.push_back("<b>" + Escape(n) + "</b>");
+    for (const std::string& n : f.unconnected_names)
+      names.push_back("<b>" + HtmlEscape(n) + "</b>");
     problems.push_back(Plural(names.size(), "camera shares", "cameras share") +
                        " no board view with the calibrated cameras and " +
                        (names.size() == 1 ? "was" : "were") +
@@ -459,7 +446,7 @@ std::string FindingsSection(const Figures& f) {
                        "camera, and calibrate again.");
   }
   for (const CameraFigures& c : f.cameras) {
-    const std::string name = "<b>" + Escape(c.camera->name) + "</b>";
+    const std::string name = "<b>" + HtmlEscape(c.camera->name) + "</b>";
     if (c.rms_far_above_others) {
       problems.push_back(name + ": RMS " + Fixed(c.camera->rms_px, 3) +
                          " px is far above the other cameras' median (" +
@@ -493,7 +480,7 @@ std::string SummarySection(const Figures& f) {
     items.emplace_back("Cameras unconnected", "none");
   } else {
     std::vector<std::string> names;
-    for (const std::string& n : f.unconnected_names) names.push_back(Escape(n));
+    for (const std::string& n : f.unconnected_names) names.push_back(HtmlEscape(n));
     items.emplace_back("Cameras unconnected", "<span class=\"bad\">" +
                                                   std::to_string(names.size()) + ": " +
                                                   Join(names, ", ") + "</span>");
@@ -503,8 +490,8 @@ std::string SummarySection(const Figures& f) {
   items.emplace_back("Residual σ",
                      Fixed(r.residual_sigma_px, 3) + " px (scales every uncertainty)");
   items.emplace_back("Outliers removed", std::to_string(r.outliers.size()));
-  items.emplace_back("Reference camera", Escape(f.Name(r.reference_camera)));
-  items.emplace_back("World frame", r.world_frame.empty() ? "—" : Escape(r.world_frame));
+  items.emplace_back("Reference camera", HtmlEscape(f.Name(r.reference_camera)));
+  items.emplace_back("World frame", r.world_frame.empty() ? "—" : HtmlEscape(r.world_frame));
   items.emplace_back("Floor fit RMS",
                      r.floor_rms_m > 0 ? Fixed(r.floor_rms_m * 1000.0, 2) + " mm" : "— (no floor)");
   items.emplace_back("Stage timings", "initialization " + Fixed(r.init_seconds, 2) +
@@ -515,7 +502,7 @@ std::string SummarySection(const Figures& f) {
   std::string html = "<h2 id=\"summary\">Summary</h2>\n<dl class=\"summary\">\n";
   for (const auto& [term, value] : items) html += "<dt>" + term + "</dt><dd>" + value + "</dd>\n";
   html += "</dl>\n<p>Ceres:</p>\n<pre>" +
-          Escape(r.ceres_summary.empty() ? "(no summary)" : r.ceres_summary) + "</pre>\n";
+          HtmlEscape(r.ceres_summary.empty() ? "(no summary)" : r.ceres_summary) + "</pre>\n";
   return html;
 }
 
@@ -527,7 +514,7 @@ std::string CameraTableSection(const Figures& f) {
   HtmlTable table(headers);
   for (const CameraFigures& c : f.cameras) {
     const CameraReport& cam = *c.camera;
-    std::string name = Escape(cam.name);
+    std::string name = HtmlEscape(cam.name);
     if (c.reference) name += " (reference)";
     if (c.unconnected) name += " (unconnected)";
     Cells cells = {
@@ -629,7 +616,7 @@ std::string HistogramSection(const Figures& f) {
                      "<div class=\"figures\">\n";
   for (const CameraFigures& c : f.cameras) {
     html += Figure(HistogramSvg(c, f.axis),
-                   "<b>" + Escape(c.camera->name) +
+                   "<b>" + HtmlEscape(c.camera->name) +
                        "</b>: " + Plural(c.camera->residuals_px.size(), "residual", "residuals") +
                        ", RMS " + Fixed(c.camera->rms_px, 3) + " px, median " +
                        Fixed(c.median_px, 3) + ", 95th percentile " + Fixed(c.p95_px, 3) +
@@ -690,7 +677,7 @@ std::string CoverageSection(const Figures& f) {
     const int cells = c.coverage.columns * c.coverage.rows;
     const auto covered = static_cast<int>(std::lround(c.coverage.CoveredFraction() * cells));
     html += Figure(CoverageSvg(c),
-                   "<b>" + Escape(c.camera->name) +
+                   "<b>" + HtmlEscape(c.camera->name) +
                        "</b>: " + Plural(c.camera->corners_px.size(), "corner", "corners") + "; " +
                        std::to_string(covered) + " of " + std::to_string(cells) +
                        " cells covered (" + Percent(c.coverage.CoveredFraction()) + ")");
@@ -851,8 +838,8 @@ std::string CovisibilitySection(const Figures& f) {
   std::stable_sort(edges.begin(), edges.end(),
                    [](const auto& a, const auto& b) { return a.shared_views > b.shared_views; });
   for (const CovisibilityEdge& e : edges) {
-    table.Row({{Escape(f.Name(e.a)), ""},
-               {Escape(f.Name(e.b)), ""},
+    table.Row({{HtmlEscape(f.Name(e.a)), ""},
+               {HtmlEscape(f.Name(e.b)), ""},
                {std::to_string(e.shared_views), ""},
                {e.in_spanning_tree ? "yes" : "", ""}});
   }
@@ -871,8 +858,8 @@ std::string OutlierSection(const Figures& f) {
   HtmlTable table({"Camera", "View", "Corner id", "Residual px"});
   for (std::size_t i = 0; i < shown; ++i) {
     const Outlier& o = f.outliers_worst_first[i];
-    table.Row({{Escape(f.Name(o.camera)), ""},
-               {Escape(o.view), ""},
+    table.Row({{HtmlEscape(f.Name(o.camera)), ""},
+               {HtmlEscape(o.view), ""},
                {std::to_string(o.corner_id), ""},
                {Fixed(o.residual_px, 2), ""}});
   }

@@ -4,6 +4,7 @@ add_library(ensemble_core
   camera_model.cc
   frame.cc
   geometry.cc
+  html.cc
   image.cc
   log.cc
   mesh.cc

@@ -264,6 +264,7 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
     const PlacementVerdict at_baseline = c.Test(out.baseline);
     out.baseline_satisfied = at_baseline.satisfied;
     out.baseline_failed = at_baseline.failed;
+    if (options.baseline_only) continue;
 
     const PlacementTest test = [&c](const RelativePlacement& p) { return c.Test(p).satisfied; };
     const SearchResult found = SearchCoarseToFine(s.search, test);
@@ -287,6 +288,7 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
     report("search", static_cast<int>(k + 1), static_cast<int>(keys));
   }
   result.seconds_search = SecondsSince(start);
+  if (options.baseline_only) return result;
 
   // One placement per key segment, then the transitional paths.
   start = std::chrono::steady_clock::now();
@@ -521,7 +523,12 @@ Status WriteEditOutputs(const EditSpec& spec, const EditResult& result, const st
     fs::create_directories(out / "frames", ec);
     if (ec) return IoError("cannot create '" + (out / "meshes").string() + "': " + ec.message());
     for (std::size_t m = 0; m < result.a.size(); ++m) {
-      const bool render = options.render_every > 0 && m % options.render_every == 0;
+      // Every render_every-th frame, and each key segment's middle.
+      bool render = options.render_every > 0 && m % options.render_every == 0;
+      for (const KeySegmentOutcome& k : result.key_segments) {
+        render |= options.render_every > 0 &&
+                  static_cast<int>(m) == (k.first_output_frame + k.last_output_frame) / 2;
+      }
       if (!options.write_meshes && !render) continue;
       ENSEMBLE_ASSIGN_OR_RETURN(
           TriangleMesh mesh_a,

@@ -29,6 +29,9 @@ struct EditOptions {
   int threads = 2;
   // Also run the exhaustive search per key segment, for the coarse-to-fine test ratio.
   bool exhaustive_too = false;
+  // Only test the baseline's placement of every key segment (KeySegmentOutcome's baseline
+  // fields): no search, no output frames.
+  bool baseline_only = false;
   // (stage, done, total), now and then.
   std::function<void(const std::string&, int, int)> progress;
 };

@@ -63,11 +63,36 @@ void ForEachContactPair(const ActionHistoryVolume& a, const ActionHistoryVolume&
     lo[d] -= reach;
     hi[d] += reach;
   }
+  // to_b.Apply with its cosine and sine computed once (the same arithmetic, the same result).
+  const double c = std::cos(to_b.yaw_rad), s = std::sin(to_b.yaw_rad);
+  auto in_b = [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector2d d = p.head<2>() - to_b.pivot_on_floor;
+    const Eigen::Vector3d moved_p(
+        to_b.pivot_on_floor.x() + c * d.x() - s * d.y() + to_b.translation_m.x(),
+        to_b.pivot_on_floor.y() + s * d.x() + c * d.y() + to_b.translation_m.y(), p.z());
+    return Eigen::Vector3d((moved_p - g.origin_in_world) / g.voxel_m);
+  };
+  if (moved) {
+    // No voxel of A can land in B's reach when A's whole box does not: the voxel centres' images
+    // lie in the box of the images of the box's corner centres (a turn about z and a shift),
+    // widened by a voxel against rounding.
+    const std::array<int, 3> amin = a.index_min(), amax = a.index_max();
+    Eigen::Vector3d qmin = Eigen::Vector3d::Constant(1e300), qmax = -qmin;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Eigen::Vector3d q =
+          in_b(g.Centre(corner & 1 ? amax[0] : amin[0], corner & 2 ? amax[1] : amin[1],
+                        corner & 4 ? amax[2] : amin[2]));
+      qmin = qmin.cwiseMin(q);
+      qmax = qmax.cwiseMax(q);
+    }
+    for (int d = 0; d < 3; ++d) {
+      if (std::floor(qmax[d]) + 1 < lo[d] || std::floor(qmin[d]) - 1 > hi[d]) return;
+    }
+  }
   for (std::size_t ia = 0; ia < a.voxels().size(); ++ia) {
     std::array<int, 3> at = g.Unlinear(a.voxels()[ia]);
     if (moved) {
-      const Eigen::Vector3d q =
-          (to_b.Apply(g.Centre(at[0], at[1], at[2])) - g.origin_in_world) / g.voxel_m;
+      const Eigen::Vector3d q = in_b(g.Centre(at[0], at[1], at[2]));
       for (int d = 0; d < 3; ++d) at[d] = static_cast<int>(std::floor(q[d]));
     }
     const auto [i, j, k] = at;

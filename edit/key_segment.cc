@@ -17,8 +17,10 @@ std::vector<std::vector<Eigen::Vector3f>> CentresPerFrame(
   for (std::size_t f = 0; f < frames.size(); ++f) {
     const VoxelGridSpec& g = frames[f].grid;
     out[f].reserve(frames[f].occupied.size());
-    for (std::int64_t v : frames[f].occupied) {
-      const auto [i, j, k] = g.Unlinear(v);
+    // From the top down (linear order runs up z): a gazing cone from eye height finds the other's
+    // body within a few thousand centres instead of after the legs (tens of thousands at 1 cm).
+    for (auto it = frames[f].occupied.rbegin(); it != frames[f].occupied.rend(); ++it) {
+      const auto [i, j, k] = g.Unlinear(*it);
       out[f].push_back(g.Centre(i, j, k).cast<float>());
     }
   }

@@ -172,22 +172,6 @@ void MetricsTable(std::ostream& html,
 
 }  // namespace
 
-std::string HtmlEscape(const std::string& text) {
-  std::string out;
-  out.reserve(text.size());
-  for (const char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 Status WriteReport(const ReportInputs& in, const std::string& html_path) {
   for (const ReportTrack& t : in.tracks) {
     for (const auto* curve : {&t.baseline, &t.edited}) {

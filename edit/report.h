@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/html.h"  // HtmlEscape, for the report and its tests
 #include "core/status.h"
 #include "edit/metrics.h"
 #include "edit/placement.h"
@@ -46,8 +47,5 @@ inline constexpr int kReportMarkEveryFrames = 50;
 // track holds a non-finite pose, when the directory does not exist, or when writing fails; the
 // message names the path.
 Status WriteReport(const ReportInputs& in, const std::string& html_path);
-
-// `text` with & < > " ' replaced by entities.
-std::string HtmlEscape(const std::string& text);
 
 }  // namespace ensemble::edit

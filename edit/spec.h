@@ -15,7 +15,7 @@
 //             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1}
 //   key_segments:
 //     - name: handshake
-//       type: "0&0b"                 # or its alias (contact, punch, ...), "0&+" when B acts
+//       type: "0&0b"                 # or its alias (touch; contact is 0&0a), "0&+" when B acts
 //       frames_A: [40, 62]           # first and last frame, inclusive, in take A
 //       frames_B: [35, 60]
 //       interest_A: {parts: [right_hand]}
@@ -53,9 +53,9 @@ namespace ensemble::edit {
 
 // Where one take's editor inputs are.
 struct TakeInputs {
-  std::string occupancy_dir;  // per-frame occupancy, NNNNNN.occ (frame index), labelled or not
+  std::string occupancy_dir;  // per-frame occupancy, NNNNN.occ (frame index), labelled or not
   std::string gaze_path;      // the simulator's truth.json (per-frame eye centres and gaze)
-  std::string meshes_dir;     // per-frame meshes NNNNNN.ply; empty: no combined meshes
+  std::string meshes_dir;     // per-frame meshes NNNNN.ply; empty: no combined meshes
   std::string actor = "A";    // the actor's name in truth.json
 };
 

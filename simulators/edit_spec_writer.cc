@@ -126,6 +126,19 @@ Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<Tak
   return out.str();
 }
 
+EditSpecBaseline TrueEditSpecBaseline(const std::vector<TakePlan>& plans, double off_yaw_deg,
+                                      const Eigen::Vector2d& off_m) {
+  ENSEMBLE_CHECK(plans.size() == 2, "separate takes have two plans");
+  const CaptureOffset& a = plans[0].offsets[0];
+  const CaptureOffset& b = plans[1].offsets[1];
+  // p_A = R_off R_A R_B⁻¹ (p_B − t_B) + t_A + off = R p_B + (t_A − R t_B) + off.
+  const double yaw_rad = a.rotation_rad - b.rotation_rad + off_yaw_deg * std::numbers::pi / 180;
+  EditSpecBaseline baseline;
+  baseline.yaw_deg = yaw_rad * 180 / std::numbers::pi;
+  baseline.translation_m = a.translation_m - Eigen::Rotation2Dd(yaw_rad) * b.translation_m + off_m;
+  return baseline;
+}
+
 Result<std::string> WriteEditSpec(const Scenario& scenario, const std::vector<TakePlan>& plans,
                                   const std::string& dir, const EditSpecBaseline& baseline) {
   ENSEMBLE_ASSIGN_OR_RETURN(const std::string text, EditSpecYaml(scenario, plans, baseline));

@@ -35,6 +35,12 @@ std::vector<BodyPart> InteractingArm(BodyPart part);
 Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<TakePlan>& plans,
                                  const EditSpecBaseline& baseline = {});
 
+// The baseline that puts B's take where the truth has it in A's (W_A W_B⁻¹ on the floor), then
+// turned by `off_yaw_deg` about the scenario's origin (the middle of the action) and shifted by
+// `off_m`: an editor's guess that far from the truth. Plans as for EditSpecYaml.
+EditSpecBaseline TrueEditSpecBaseline(const std::vector<TakePlan>& plans, double off_yaw_deg = 0,
+                                      const Eigen::Vector2d& off_m = Eigen::Vector2d::Zero());
+
 // Writes EditSpecYaml to `dir`/edit.yaml (`dir` must exist); returns the path written.
 Result<std::string> WriteEditSpec(const Scenario& scenario, const std::vector<TakePlan>& plans,
                                   const std::string& dir, const EditSpecBaseline& baseline = {});

@@ -51,8 +51,10 @@ int Main(int argc, char** argv) {
   for (const std::string& scenario : scenarios) {
     for (int seed = 1; seed <= seeds; ++seed) {
       const Takes& takes = Rendered(scenario, static_cast<std::uint32_t>(seed), voxel_m);
+      EditOptions baseline_only;
+      baseline_only.baseline_only = true;
       const EditSpec at_truth = SpecAt(scenario, takes, takes.b_true);
-      const auto truth = RunEdit(at_truth);
+      const auto truth = RunEdit(at_truth, baseline_only);
       if (!truth.ok()) {
         std::printf("%s seed %d at the truth: %s\n", scenario.c_str(), seed,
                     truth.status().ToString().c_str());
@@ -95,7 +97,8 @@ int Main(int argc, char** argv) {
         std::printf("\n");
       }
       for (const auto& [shift_m, yaw_deg] : {std::pair{0.3, 0.0}, std::pair{0.0, 20.0}}) {
-        const auto off = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, shift_m, yaw_deg)));
+        const auto off =
+            RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, shift_m, yaw_deg)), baseline_only);
         bool violated = false;
         if (off.ok()) {
           for (const KeySegmentOutcome& k : off->key_segments) violated |= !k.baseline_satisfied;

@@ -36,13 +36,14 @@ TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
   for (std::uint32_t seed : {1u, 2u, 3u}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
     const Takes& takes = Rendered(scenario, seed);
+    EditOptions baseline_only;
+    baseline_only.baseline_only = true;
     const EditSpec at_truth = SpecAt(scenario, takes, takes.b_true);
-    const auto truth = RunEdit(at_truth);
+    const auto truth = RunEdit(at_truth, baseline_only);
     ASSERT_TRUE(truth.ok()) << truth.status().ToString();
     for (const KeySegmentOutcome& k : truth->key_segments) {
       EXPECT_TRUE(k.baseline_satisfied)
           << k.name << " at the truth " << Text(k.baseline) << ": " << k.baseline_failed;
-      EXPECT_TRUE(k.constraints_satisfied) << k.name << ": " << k.failed;
     }
     const auto edited = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.2, 10)));
     ASSERT_TRUE(edited.ok()) << edited.status().ToString();
@@ -52,7 +53,7 @@ TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
       EXPECT_LT(std::abs(m->avg_dotv), 2.0) << "mm/frame";
       EXPECT_LT(m->avg_dorv, 0.25) << "deg/frame";
     }
-    const auto off = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.3, 0)));
+    const auto off = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.3, 0)), baseline_only);
     ASSERT_TRUE(off.ok()) << off.status().ToString();
     bool violated = false;
     for (const KeySegmentOutcome& k : off->key_segments) violated |= !k.baseline_satisfied;

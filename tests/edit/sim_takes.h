@@ -67,13 +67,9 @@ inline const Takes& Rendered(const std::string& scenario, std::uint32_t seed,
   const auto summary = sim::RenderTakes(o, t.dir.string(), nullptr);
   ENSEMBLE_CHECK(summary.ok(), summary.status().ToString());
   t.plans = sim::PlanTakes(*sim::FindScenario(scenario), o);
-  const sim::CaptureOffset& oa = t.plans[0].offsets[0];
-  const sim::CaptureOffset& ob = t.plans[1].offsets[1];
-  t.b_true.yaw_rad = oa.rotation_rad - ob.rotation_rad;
-  const double c = std::cos(t.b_true.yaw_rad), s = std::sin(t.b_true.yaw_rad);
-  const Eigen::Vector2d rotated(c * ob.translation_m.x() - s * ob.translation_m.y(),
-                                s * ob.translation_m.x() + c * ob.translation_m.y());
-  t.b_true.translation_m = oa.translation_m - rotated;
+  const sim::EditSpecBaseline truth = sim::TrueEditSpecBaseline(t.plans);
+  t.b_true.yaw_rad = truth.yaw_deg * kDeg;
+  t.b_true.translation_m = truth.translation_m;
   return cache.emplace(key, std::move(t)).first->second;
 }
 
