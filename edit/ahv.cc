@@ -172,6 +172,7 @@ OccupancyGrid ActionHistoryVolume::OccupiedAt(int frame) const {
 
 void ActionHistoryVolume::ComputeRootAndBounds() {
   root_in_world_.setZero();
+  dense_.clear();
   index_min_ = grid_.dims;
   index_max_ = {-1, -1, -1};
   if (voxels_.empty()) return;
@@ -185,6 +186,17 @@ void ActionHistoryVolume::ComputeRootAndBounds() {
     sum += grid_.Centre(ijk[0], ijk[1], ijk[2]);
   }
   root_in_world_ = sum / static_cast<double>(voxels_.size());
+  // The dense index, unless the box is huge (beyond 64 M voxels, 256 MB: Find searches instead).
+  const std::int64_t nx = index_max_[0] - index_min_[0] + 1;
+  const std::int64_t ny = index_max_[1] - index_min_[1] + 1;
+  const std::int64_t nz = index_max_[2] - index_min_[2] + 1;
+  if (nx * ny * nz > (std::int64_t{64} << 20)) return;
+  dense_.assign(static_cast<std::size_t>(nx * ny * nz), -1);
+  for (std::size_t v = 0; v < voxels_.size(); ++v) {
+    const std::array<int, 3> ijk = grid_.Unlinear(voxels_[v]);
+    dense_[((ijk[2] - index_min_[2]) * ny + (ijk[1] - index_min_[1])) * nx +
+           (ijk[0] - index_min_[0])] = static_cast<std::int32_t>(v);
+  }
 }
 
 ActionHistoryVolume ActionHistoryVolume::Transformed(const FloorTransform& transform,

@@ -114,6 +114,18 @@ class ActionHistoryVolume {
   }
   // The position of `linear` in voxels(), or -1.
   std::int64_t Find(std::int64_t linear) const;
+  // The same for voxel (i, j, k), by a dense index over the AEV's box (no search): the
+  // constraint tests' inner loop.
+  std::int64_t FindAt(int i, int j, int k) const {
+    if (i < index_min_[0] || i > index_max_[0] || j < index_min_[1] || j > index_max_[1] ||
+        k < index_min_[2] || k > index_max_[2]) {
+      return -1;
+    }
+    if (dense_.empty()) return Find(grid_.Linear(i, j, k));
+    const std::int64_t nx = index_max_[0] - index_min_[0] + 1;
+    const std::int64_t ny = index_max_[1] - index_min_[1] + 1;
+    return dense_[((k - index_min_[2]) * ny + (j - index_min_[1])) * nx + (i - index_min_[0])];
+  }
 
   // The Action Energy Volume: every voxel occupied at some moment.
   OccupancyGrid Aev() const;
@@ -136,7 +148,7 @@ class ActionHistoryVolume {
                                   std::int64_t* dropped_voxels = nullptr) const;
 
  private:
-  void ComputeRootAndBounds();
+  void ComputeRootAndBounds();  // and the dense index
 
   VoxelGridSpec grid_;
   int duration_frames_ = 0;
@@ -145,6 +157,7 @@ class ActionHistoryVolume {
   std::vector<FrameInterval> intervals_;
   Eigen::Vector3d root_in_world_ = Eigen::Vector3d::Zero();
   std::array<int, 3> index_min_{0, 0, 0}, index_max_{-1, -1, -1};
+  std::vector<std::int32_t> dense_;  // over the box: position in voxels_, or -1; empty if huge
 };
 
 }  // namespace ensemble::edit

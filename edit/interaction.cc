@@ -106,7 +106,7 @@ void ForEachContactPair(const ActionHistoryVolume& a, const ActionHistoryVolume&
         for (int di = -reach; di <= reach; ++di) {
           const int ii = i + di;
           if (ii < 0 || ii >= g.dims[0]) continue;
-          const std::int64_t ib = b.Find(g.Linear(ii, jj, kk));
+          const std::int64_t ib = b.FindAt(ii, jj, kk);
           if (ib >= 0) visit(ia, static_cast<std::size_t>(ib));
         }
       }
