@@ -11,28 +11,17 @@
 
 #include "edit/key_segment.h"
 #include "edit/placement.h"
+#include "simulators/edit_spec_writer.h"
 #include "simulators/studio_sim.h"
 
 namespace ensemble::edit::testing {
 
-// The part's arm (a hand and its forearm and upper arm), or the part alone.
+// The part's arm (a hand and its forearm and upper arm; the sword and the arm holding it), or
+// the part alone: the simulator's rule (sim::InteractingArm), as labels.
 inline std::set<std::uint8_t> ArmOf(sim::BodyPart part) {
-  using sim::BodyPart;
-  auto labels = [](std::initializer_list<BodyPart> parts) {
-    std::set<std::uint8_t> out;
-    for (BodyPart p : parts) out.insert(static_cast<std::uint8_t>(p));
-    return out;
-  };
-  switch (part) {
-    case BodyPart::kRightHand:
-      return labels({BodyPart::kRightHand, BodyPart::kRightForearm, BodyPart::kRightUpperArm});
-    case BodyPart::kLeftHand:
-      return labels({BodyPart::kLeftHand, BodyPart::kLeftForearm, BodyPart::kLeftUpperArm});
-    case BodyPart::kSword:  // held in the right hand
-      return labels({BodyPart::kSword, BodyPart::kRightHand, BodyPart::kRightForearm,
-                     BodyPart::kRightUpperArm});
-    default: return labels({part});
-  }
+  std::set<std::uint8_t> out;
+  for (sim::BodyPart p : sim::InteractingArm(part)) out.insert(static_cast<std::uint8_t>(p));
+  return out;
 }
 inline std::set<std::uint8_t> AllBut(const std::set<std::uint8_t>& excluded) {
   std::set<std::uint8_t> out;
