@@ -1,6 +1,7 @@
 add_subdirectory(calib)
 add_subdirectory(core)
 add_subdirectory(edit)
+add_subdirectory(gaze)
 add_subdirectory(integration)
 add_subdirectory(reconstruct)
 add_subdirectory(simulators)
