@@ -33,3 +33,7 @@ target_link_libraries(search_bench PRIVATE ensemble_edit ensemble_simulators)
 add_executable(edit_bench edit/edit_bench.cc)
 ensemble_target_defaults(edit_bench)
 target_link_libraries(edit_bench PRIVATE ensemble_edit ensemble_simulators)
+
+add_executable(face_area_bench gaze/face_area_bench.cc)
+ensemble_target_defaults(face_area_bench)
+target_link_libraries(face_area_bench PRIVATE ensemble_gaze ensemble_simulators)

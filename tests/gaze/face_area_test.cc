@@ -9,10 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "simulators/actor.h"
-#include "simulators/renderer.h"
-#include "simulators/studio_rig.h"
-#include "simulators/studio_sim.h"
+#include "tests/gaze/sim_views.h"
 
 namespace ensemble::gaze {
 namespace {
@@ -22,56 +19,11 @@ double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
          std::numbers::pi;
 }
 
-struct RenderedScene {
-  std::vector<sim::PosedActor> actors;
-  TriangleMesh mesh;
-  std::vector<GazeView> views;
-};
+using testing::AllCameras;
+using testing::RenderedScene;
 
-// Renders the actors' upper bodies (the rest of each image stays black: the finder looks only
-// there) in the cameras `camera_indices` of the 16-camera UXGA ring.
-RenderedScene Render(const std::vector<sim::ActorPose>& poses,
-                     const std::vector<int>& camera_indices) {
-  static const StudioCalibration rig = sim::MakeRingRig(sim::RingRigOptions()).value();
-  static const sim::Renderer renderer(rig, sim::DrawColorResponses(16, 1, false),
-                                      sim::LookOptions(), sim::LoadTextures().value());
-  RenderedScene scene;
-  std::vector<sim::Primitive> primitives;
-  for (std::size_t a = 0; a < poses.size(); ++a) {
-    scene.actors.push_back(sim::PoseActor(poses[a], sim::ActorAppearance(), a));
-    primitives.insert(primitives.end(), scene.actors.back().parts.begin(),
-                      scene.actors.back().parts.end());
-    scene.mesh.Append(sim::ActorMesh(scene.actors.back()));
-  }
-  scene.views.resize(camera_indices.size());
-  sim::ParallelFor(static_cast<int>(camera_indices.size()), 0, [&](int i) {
-    const Camera& camera = rig.cameras[camera_indices[i]];
-    sim::Renderer::PixelRect roi{camera.intrinsics.width_px, camera.intrinsics.height_px, 0, 0};
-    for (const Eigen::Vector3f& v : scene.mesh.vertices_in_world) {
-      if (v.z() < 1.0f) continue;
-      const auto pixel = camera.PixelFromWorld(v.cast<double>());
-      if (!pixel) continue;
-      roi.x0 = std::min(roi.x0, static_cast<int>(pixel->x()) - 40);
-      roi.y0 = std::min(roi.y0, static_cast<int>(pixel->y()) - 40);
-      roi.x1 = std::max(roi.x1, static_cast<int>(pixel->x()) + 40);
-      roi.y1 = std::max(roi.y1, static_cast<int>(pixel->y()) + 40);
-    }
-    roi.x0 = std::max(roi.x0, 0);
-    roi.y0 = std::max(roi.y0, 0);
-    roi.x1 = std::min(roi.x1, camera.intrinsics.width_px);
-    roi.y1 = std::min(roi.y1, camera.intrinsics.height_px);
-    Image image;
-    renderer.Render(camera_indices[i], primitives, 0, PixelFormat::kRGB8, &image, nullptr,
-                    roi.x1 > roi.x0 && roi.y1 > roi.y0 ? &roi : nullptr);
-    scene.views[i] = {camera, image.AsMat().clone()};
-  });
-  return scene;
-}
-
-std::vector<int> AllCameras() {
-  std::vector<int> all(16);
-  for (int i = 0; i < 16; ++i) all[i] = i;
-  return all;
+RenderedScene Render(const std::vector<sim::ActorPose>& poses, const std::vector<int>& cameras) {
+  return testing::RenderPoses(poses, cameras);
 }
 
 FaceAreaFinder Finder() {
