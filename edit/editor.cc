@@ -34,6 +34,7 @@ struct TakeData {
   std::string name;
   std::vector<OccupancyGrid> occupancy;
   std::vector<GazeCone> gaze;
+  int gaze_frames_held = 0;  // frames without a confident gaze, given their nearest one's
   std::vector<FloorPose> pose;
   std::map<std::string, std::uint8_t> part_labels;
   int frame_count() const { return static_cast<int>(occupancy.size()); }
@@ -85,6 +86,7 @@ Result<TakeData> LoadTake(const TakeInputs& in, const std::string& name, int thr
   });
   for (const Status& s : status) ENSEMBLE_RETURN_IF_ERROR(s);
 
+  std::vector<char> confident;
   std::ifstream stream(in.gaze_path);
   if (!stream) return NotFound("cannot read take " + name + "'s gaze '" + in.gaze_path + "'");
   try {
@@ -109,15 +111,39 @@ Result<TakeData> LoadTake(const TakeInputs& in, const std::string& name, int thr
                                in.actor + "' at frame " + std::to_string(f));
       }
       GazeCone cone;
-      const auto& eyes = actor->at("eye_centres");
-      const auto& gaze = actor->at("gaze");
-      cone.apex_in_world = 0.5 * (Vec3(eyes.at(0)) + Vec3(eyes.at(1)));
-      cone.axis_in_world = Vec3(gaze.at(0)) + Vec3(gaze.at(1));
+      // `ensemble gaze` output carries a confidence (0: no gaze found); the truth does not.
+      confident.push_back(actor->value("confidence", 1.0) > 0);
+      if (confident.back()) {
+        const auto& eyes = actor->at("eye_centres");
+        const auto& gaze = actor->at("gaze");
+        cone.apex_in_world = 0.5 * (Vec3(eyes.at(0)) + Vec3(eyes.at(1)));
+        cone.axis_in_world = Vec3(gaze.at(0)) + Vec3(gaze.at(1));
+      }
       take.gaze.push_back(cone);
     }
   } catch (const nlohmann::json::exception& e) {
     return InvalidArgument("take " + name + "'s gaze '" + in.gaze_path +
                            "' is not the simulator's truth.json: " + e.what());
+  }
+  // A frame without a gaze takes the nearest frame's that has one (the earlier one on a tie).
+  std::vector<int> nearest(confident.size(), -1);
+  for (int f = 0, last = -1; f < static_cast<int>(confident.size()); ++f) {
+    if (confident[f]) last = f;
+    nearest[f] = last;
+  }
+  for (int f = static_cast<int>(confident.size()) - 1, next = -1; f >= 0; --f) {
+    if (confident[f]) next = f;
+    if (next >= 0 && (nearest[f] < 0 || next - f < f - nearest[f])) nearest[f] = next;
+  }
+  if (!confident.empty() && nearest.front() < 0) {
+    return InvalidArgument("take " + name + "'s gaze '" + in.gaze_path +
+                           "' has no frame with a gaze (confidence 0 throughout): check `ensemble "
+                           "gaze`'s output, or give the take's truth.json");
+  }
+  for (std::size_t f = 0; f < confident.size(); ++f) {
+    if (confident[f]) continue;
+    take.gaze[f] = take.gaze[nearest[f]];
+    ++take.gaze_frames_held;
   }
   // Poses: the body's centroid on the floor, the gaze's facing (the previous one where the gaze
   // is vertical).
@@ -183,6 +209,8 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
   ENSEMBLE_ASSIGN_OR_RETURN(TakeData b, LoadTake(spec.take_b, "B", options.threads));
   report("load", 2, 2);
   result.seconds_load = SecondsSince(start);
+  result.gaze_frames_held_a = a.gaze_frames_held;
+  result.gaze_frames_held_b = b.gaze_frames_held;
   if (!SameGrid(a.occupancy.front().grid, b.occupancy.front().grid)) {
     return InvalidArgument(
         "takes A and B are voxelized on different grids: reconstruct them at the same voxel size "
@@ -489,6 +517,7 @@ Status WriteEditOutputs(const EditSpec& spec, const EditResult& result, const st
       {"key_segments", segments},
       {"actors", {{"A", result.metrics_a.ToJson()}, {"B", result.metrics_b.ToJson()}}},
       {"tests_run", tests},
+      {"gaze_frames_held", {{"A", result.gaze_frames_held_a}, {"B", result.gaze_frames_held_b}}},
       {"seconds",
        {{"load", result.seconds_load},
         {"search", result.seconds_search},

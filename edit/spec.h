@@ -54,9 +54,11 @@ namespace ensemble::edit {
 // Where one take's editor inputs are.
 struct TakeInputs {
   std::string occupancy_dir;  // per-frame occupancy, NNNNN.occ (frame index), labelled or not
-  std::string gaze_path;      // the simulator's truth.json (per-frame eye centres and gaze)
-  std::string meshes_dir;     // per-frame meshes NNNNN.ply; empty: no combined meshes
-  std::string actor = "A";    // the actor's name in truth.json
+  // Per-frame eye centres and gaze: the simulator's truth.json, or `ensemble gaze`'s gaze.json
+  // (frames whose confidence is 0 take the nearest confident frame's gaze).
+  std::string gaze_path;
+  std::string meshes_dir;   // per-frame meshes NNNNN.ply; empty: no combined meshes
+  std::string actor = "A";  // the actor's name in truth.json
 };
 
 // An inclusive range of a take's frames.

@@ -101,6 +101,44 @@ TEST(Editor, WritesTransformsMetricsMeshesAndTheReport) {
   EXPECT_EQ(nlohmann::json::parse(transforms_file).at("frames").size(), frames);
 }
 
+// `ensemble gaze` output: frames with confidence 0 (their gaze fields meaningless) take the
+// nearest confident frame's gazing cone; a take with no confident frame is an error.
+TEST(Editor, EstimatedGazeWithoutConfidenceTakesTheNearestFramesGaze) {
+  const Takes& takes = Rendered("handshake", 1);
+  EditSpec spec = SpecAt("handshake", takes, takes.b_true);
+  std::ifstream truth_file(spec.take_b.gaze_path);
+  nlohmann::json gaze = nlohmann::json::parse(truth_file);
+  int dropped = 0;
+  for (std::size_t f = 0; f < gaze.at("frames").size(); ++f) {
+    for (nlohmann::json& actor : gaze.at("frames")[f].at("actors")) {
+      const bool keep = f % 3 != 0;
+      actor["confidence"] = keep ? 0.8 : 0.0;
+      if (!keep) actor["gaze"] = {{0, 0, -1}, {0, 0, -1}};  // looking at the floor: no cone fits
+      dropped += !keep;
+    }
+  }
+  const fs::path estimated = takes.dir / "estimated_gaze.json";
+  std::ofstream(estimated) << gaze.dump();
+  spec.take_b.gaze_path = estimated.string();
+  EditOptions baseline_only;
+  baseline_only.baseline_only = true;
+  const auto result = RunEdit(spec, baseline_only);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXPECT_EQ(result->gaze_frames_held_b, dropped);
+  EXPECT_EQ(result->gaze_frames_held_a, 0);
+  for (const KeySegmentOutcome& k : result->key_segments)
+    EXPECT_TRUE(k.baseline_satisfied) << k.name << ": " << k.baseline_failed;
+
+  for (nlohmann::json& frame : gaze.at("frames")) {
+    for (nlohmann::json& actor : frame.at("actors")) actor["confidence"] = 0.0;
+  }
+  std::ofstream(estimated) << gaze.dump();
+  const auto none = RunEdit(spec, baseline_only);
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.status().message().find("no frame with a gaze"), std::string::npos)
+      << none.status().message();
+}
+
 TEST(Editor, BadSpecsSayWhichSegmentAndWhy) {
   const Takes& takes = Rendered("handshake", 1);
   EditSpec spec = SpecAt("handshake", takes, takes.b_true);

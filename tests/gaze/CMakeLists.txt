@@ -1,4 +1,6 @@
 # One line per suite (reconstruct/gaze).
 ensemble_test(belief_propagation_test SOURCES belief_propagation_test.cc LIBS ensemble_gaze)
+ensemble_test(eye_centre_test SOURCES eye_centre_test.cc LIBS ensemble_gaze opencv_imgproc)
 ensemble_test(face_area_test SOURCES face_area_test.cc LIBS ensemble_gaze ensemble_simulators LABELS slow SERIAL)
 ensemble_test(eyeball_test SOURCES eyeball_test.cc LIBS ensemble_gaze)
+ensemble_test(eye_centre_render_test SOURCES eye_centre_render_test.cc LIBS ensemble_gaze ensemble_simulators opencv_imgproc)
