@@ -15,6 +15,8 @@
 namespace ensemble::gaze {
 namespace {
 
+using testing::Facing;
+
 using testing::AllCameras;
 using testing::RenderedScene;
 
@@ -45,18 +47,6 @@ struct Case {
   const char* name;
   sim::ActorPose pose;
 };
-
-sim::ActorPose Facing(double facing_deg, const Eigen::Vector3d& target_offset_in_body) {
-  const double facing = facing_deg * std::numbers::pi / 180;
-  const Eigen::Vector2d root(0.3, -0.2);
-  sim::ActorPose pose = sim::NeutralPose(root, facing);
-  const Eigen::Vector3d forward(std::cos(facing), std::sin(facing), 0);
-  const Eigen::Vector3d left(-std::sin(facing), std::cos(facing), 0);
-  pose.gaze_target_in_world =
-      Eigen::Vector3d(root.x(), root.y(), 1.6) + target_offset_in_body.x() * forward +
-      target_offset_in_body.y() * left + Eigen::Vector3d(0, 0, target_offset_in_body.z());
-  return pose;
-}
 
 struct Scene {
   RenderedScene rendered;

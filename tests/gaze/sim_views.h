@@ -2,6 +2,8 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
+#include <numbers>
 #include <vector>
 
 #include "core/calibration_io.h"
@@ -73,6 +75,20 @@ inline RenderedScene RenderPoses(const std::vector<sim::ActorPose>& poses,
         sim::PoseActor(poses[a], sim::ActorAppearance(), static_cast<std::uint8_t>(a)));
   }
   return RenderActors(std::move(actors), camera_indices);
+}
+
+// A neutral stance at (0.3, −0.2) facing `facing_deg`, looking at `target_in_body` (x forward,
+// y left, z up) from a point at eye height: the simulator turns the head towards it.
+inline sim::ActorPose Facing(double facing_deg, const Eigen::Vector3d& target_in_body) {
+  const double facing = facing_deg * std::numbers::pi / 180;
+  const Eigen::Vector2d root(0.3, -0.2);
+  sim::ActorPose pose = sim::NeutralPose(root, facing);
+  const Eigen::Vector3d forward(std::cos(facing), std::sin(facing), 0);
+  const Eigen::Vector3d left(-std::sin(facing), std::cos(facing), 0);
+  pose.gaze_target_in_world = Eigen::Vector3d(root.x(), root.y(), 1.6) +
+                              target_in_body.x() * forward + target_in_body.y() * left +
+                              Eigen::Vector3d(0, 0, target_in_body.z());
+  return pose;
 }
 
 inline std::vector<int> AllCameras() {

@@ -18,6 +18,8 @@
 namespace ensemble::gaze {
 namespace {
 
+using testing::Facing;
+
 using testing::AllCameras;
 using testing::RenderedScene;
 
@@ -30,20 +32,6 @@ double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 double PlaneAngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::acos(std::clamp(std::abs(a.normalized().dot(b.normalized())), 0.0, 1.0)) * 180 /
          std::numbers::pi;
-}
-
-// A pose facing `facing_deg` whose gaze target sits at `target_in_body` (x forward, y left,
-// z up) from a point at eye height: the simulator turns the head towards it.
-sim::ActorPose Facing(double facing_deg, const Eigen::Vector3d& target_in_body) {
-  const double facing = facing_deg * std::numbers::pi / 180;
-  const Eigen::Vector2d root(0.3, -0.2);
-  sim::ActorPose pose = sim::NeutralPose(root, facing);
-  const Eigen::Vector3d forward(std::cos(facing), std::sin(facing), 0);
-  const Eigen::Vector3d left(-std::sin(facing), std::cos(facing), 0);
-  pose.gaze_target_in_world = Eigen::Vector3d(root.x(), root.y(), 1.6) +
-                              target_in_body.x() * forward + target_in_body.y() * left +
-                              Eigen::Vector3d(0, 0, target_in_body.z());
-  return pose;
 }
 
 struct Case {
