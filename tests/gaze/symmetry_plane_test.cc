@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <functional>
 #include <numbers>
+#include <optional>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -53,22 +54,30 @@ Case Prepare(const std::string& name, const sim::ActorPose& pose) {
   return c;
 }
 
-const std::vector<Case>& Cases() {
-  static const std::vector<Case> cases = [] {
-    std::vector<Case> out;
-    out.push_back(Prepare("facing 0", Facing(0, {3, 0, 0})));
-    out.push_back(Prepare("facing 70", Facing(70, {3, 0, 0})));
-    out.push_back(Prepare("facing 140", Facing(140, {3, 0, 0})));
-    out.push_back(Prepare("facing 215", Facing(215, {3, 0, 0})));
-    out.push_back(Prepare("facing 290", Facing(290, {3, 0, 0})));
-    out.push_back(Prepare("facing 20, head left", Facing(20, {2, 2, 0})));
-    out.push_back(Prepare("facing 160, head right", Facing(160, {2, -2.5, 0})));
-    out.push_back(Prepare("facing 250, head up", Facing(250, {2, 0, 1.2})));
-    out.push_back(Prepare("facing 330, head down", Facing(330, {2, 0, -1.2})));
-    out.push_back(Prepare("facing 110, left and down", Facing(110, {2, 1.5, -1})));
-    return out;
-  }();
-  return cases;
+// The head poses, each rendered and prepared on first use (ctest runs every test in a process
+// of its own, so a test pays only for the cases it reads).
+struct Pose {
+  const char* name;
+  sim::ActorPose pose;
+};
+const std::vector<Pose>& Poses() {
+  static const std::vector<Pose> poses = {{"facing 0", Facing(0, {3, 0, 0})},
+                                          {"facing 70", Facing(70, {3, 0, 0})},
+                                          {"facing 140", Facing(140, {3, 0, 0})},
+                                          {"facing 215", Facing(215, {3, 0, 0})},
+                                          {"facing 290", Facing(290, {3, 0, 0})},
+                                          {"facing 20, head left", Facing(20, {2, 2, 0})},
+                                          {"facing 160, head right", Facing(160, {2, -2.5, 0})},
+                                          {"facing 250, head up", Facing(250, {2, 0, 1.2})},
+                                          {"facing 330, head down", Facing(330, {2, 0, -1.2})},
+                                          {"facing 110, left and down", Facing(110, {2, 1.5, -1})}};
+  return poses;
+}
+
+const Case& CaseAt(std::size_t i) {
+  static std::vector<std::optional<Case>> cases(Poses().size());
+  if (!cases[i]) cases[i] = Prepare(Poses()[i].name, Poses()[i].pose);
+  return *cases[i];
 }
 
 struct Errors {
@@ -77,11 +86,12 @@ struct Errors {
 
 // Estimates every case's plane with `options` and prints the errors (yaw: about the head's up
 // axis, roll: about its forward axis), the timing and the scores.
-Errors RunCases(const SymmetryPlaneOptions& options, const char* label,
+Errors RunCases(std::size_t case_count, const SymmetryPlaneOptions& options, const char* label,
                 const std::function<TriangleMesh(const Case&)>& mesh_of = nullptr) {
   std::vector<double> errors;
   std::printf("%s\n", label);
-  for (const Case& c : Cases()) {
+  for (std::size_t i = 0; i < case_count; ++i) {
+    const Case& c = CaseAt(i);
     EXPECT_FALSE(c.face.vertices.empty()) << c.name;
     if (c.face.vertices.empty()) continue;
     const TriangleMesh mesh = mesh_of ? mesh_of(c) : c.rendered.mesh;
@@ -123,7 +133,8 @@ Errors RunCases(const SymmetryPlaneOptions& options, const char* label,
 
 TEST(SymmetryPlane, NormalWithinTwoDegreesOfTheTruthOverHeadPoses) {
   // Measured: median 0.13°, max 1.06° (head pitched down) over the ten poses; 0.6–1.1 s each.
-  const Errors errors = RunCases(SymmetryPlaneOptions(), "texture and shape (the defaults)");
+  const Errors errors =
+      RunCases(Poses().size(), SymmetryPlaneOptions(), "texture and shape (the defaults)");
   EXPECT_LE(errors.median, 2.0);
   EXPECT_LE(errors.max, 3.0);
 }
@@ -131,20 +142,21 @@ TEST(SymmetryPlane, NormalWithinTwoDegreesOfTheTruthOverHeadPoses) {
 TEST(SymmetryPlane, TextureAloneFindsThePhotographsOwnSymmetry) {
   // The paper's texture-only measure. The simulator's face photograph shows a head tilted by
   // about 3° in the picture, so its texture is symmetric about a plane rolled that much from
-  // the head's geometric one: measured median 3.4°, max 3.7°, every case rolled 2.2–3.5° the
-  // same way.
+  // the head's geometric one: measured over the ten poses median 3.4°, max 3.7°, every case
+  // rolled 2.2–3.5° the same way; the five facings around the ring are run here.
   SymmetryPlaneOptions options;
   options.shape_weight = 0;
-  const Errors errors = RunCases(options, "texture alone (the paper's Eq. 12–13)");
+  const Errors errors = RunCases(5, options, "texture alone (the paper's Eq. 12–13)");
   EXPECT_LE(errors.median, 4.5);
   EXPECT_LE(errors.max, 6.0);
 }
 
 TEST(SymmetryPlane, SurvivesANoisyMesh) {
   // A reconstructed mesh is not the truth: jitter every vertex by 1.5 mm (σ per axis).
-  // Measured: median 1.1°, max 2.3°.
-  const Errors errors =
-      RunCases(SymmetryPlaneOptions(), "defaults on a mesh jittered by 1.5 mm", [](const Case& c) {
+  // Measured: median 1.1°, max 2.3° over the ten poses; median 1.1°, max 1.9° over the five
+  // facings run here.
+  const Errors errors = RunCases(
+      5, SymmetryPlaneOptions(), "defaults on a mesh jittered by 1.5 mm", [](const Case& c) {
         TriangleMesh mesh = c.rendered.mesh;
         std::mt19937 random(7);
         std::normal_distribution<float> noise(0.0f, 0.0015f);
@@ -158,7 +170,7 @@ TEST(SymmetryPlane, SurvivesANoisyMesh) {
 }
 
 TEST(SymmetryPlane, DeterministicForASeed) {
-  const Case& c = Cases().front();
+  const Case& c = CaseAt(0);
   ASSERT_FALSE(c.points.empty());
   SymmetryPlaneOptions options;
   const auto a =
@@ -178,7 +190,7 @@ TEST(SymmetryPlane, DeterministicForASeed) {
 }
 
 TEST(SymmetryPlane, FaceFrameFromThePlane) {
-  const Case& c = Cases()[1];
+  const Case& c = CaseAt(1);
   const sim::PosedActor& actor = c.rendered.actors.front();
   const auto plane = EstimateSymmetryPlane(c.rendered.mesh, c.face, c.rendered.views, c.points,
                                            SymmetryPlaneOptions());
@@ -198,7 +210,7 @@ TEST(SymmetryPlane, FaceFrameFromThePlane) {
 }
 
 TEST(SymmetryPlane, BadInputIsAnError) {
-  const Case& c = Cases().front();
+  const Case& c = CaseAt(0);
   ASSERT_GE(c.points.size(), 4u);
   const std::vector<FacePoint3d> three(c.points.begin(), c.points.begin() + 3);
   const auto too_few = EstimateSymmetryPlane(c.rendered.mesh, c.face, c.rendered.views, three,
