@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numbers>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -152,7 +153,8 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
   const std::vector<Eigen::Vector3f> normals = VertexNormals(mesh);
   const auto regions = UpperBodyRegions(mesh, options_.upper_band_m, options_.cluster_cell_m);
 
-  const double cos_max_obliquity = std::cos(options_.max_view_obliquity_deg * M_PI / 180);
+  const double cos_max_obliquity =
+      std::cos(options_.max_view_obliquity_deg * std::numbers::pi / 180);
   FaceAreaResult result;
   std::vector<int> votes(vertices.size(), 0);
   std::vector<int> seen(vertices.size(), 0);
