@@ -37,3 +37,8 @@ target_link_libraries(edit_bench PRIVATE ensemble_edit ensemble_simulators)
 add_executable(face_area_bench gaze/face_area_bench.cc)
 ensemble_target_defaults(face_area_bench)
 target_link_libraries(face_area_bench PRIVATE ensemble_gaze ensemble_simulators)
+
+add_executable(gaze_bench gaze/gaze_bench.cc)
+ensemble_target_defaults(gaze_bench)
+target_link_libraries(gaze_bench PRIVATE ensemble_gaze ensemble_simulators opencv_imgcodecs
+                      opencv_imgproc)

@@ -1,5 +1,7 @@
 #include "reconstruct/gaze/eye_features.h"
 
+#include "reconstruct/gaze/dark_blob.h"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -127,6 +129,11 @@ Status EyeFeatureOptions::Validate() const {
         "min_eye_offset_mm < max_eye_offset_mm and max_height_difference_mm > 0");
   }
   if (iris) ENSEMBLE_RETURN_IF_ERROR(iris->Validate());
+  if (!(iris_radius_mm > 0) || !(blob_search_radius_mm > 0) || !(min_blob_contrast >= 0)) {
+    return InvalidArgument(
+        "eye features: need iris_radius_mm > 0, blob_search_radius_mm > 0 and "
+        "min_blob_contrast >= 0");
+  }
   return Status::Ok();
 }
 
@@ -170,12 +177,28 @@ Result<FrontalEyes> FindFrontalEyes(const cv::Mat& frontal_rgb, double symmetry_
     const cv::Rect around =
         cv::Rect(blob.x - reach / 2, blob.y - reach / 2, blob.width + reach, blob.height + reach) &
         image_rect;
-    auto iris = LocateIrisCentre(grey(around), iris_options);
-    if (!iris.ok()) return iris.status();
-    if (!iris->found()) continue;
-    iris->centre_px += Eigen::Vector2d(around.x, around.y);
-    const auto opening = OpeningAround(sclera, iris->centre_px, iris->radius_px,
-                                       options.max_opening_radius_mm * mm, mm);
+    std::optional<IrisEstimate> iris;
+    std::optional<EyeOpening> opening;
+    if (options.locator == EyeLocator::kDarkBlob) {
+      // The blurred iris: no edges to follow, and the opening is left to EyeTracker's anchors.
+      const auto dark = FindDarkBlob(grey, centroid, options.blob_search_radius_mm * mm,
+                                     options.iris_radius_mm * mm);
+      if (!dark || dark->contrast < options.min_blob_contrast) continue;
+      iris = IrisEstimate{};
+      iris->centre_px = dark->centre_px;
+      iris->radius_px = options.iris_radius_mm * mm;
+      iris->contrast = dark->contrast;
+      iris->confidence = std::min(1.0, dark->contrast / (2 * options.min_blob_contrast));
+      opening = EyeOpening{dark->centre_px, options.iris_radius_mm * mm, 0};
+    } else {
+      auto located = LocateIrisCentre(grey(around), iris_options);
+      if (!located.ok()) return located.status();
+      if (!located->found()) continue;
+      iris = *located;
+      iris->centre_px += Eigen::Vector2d(around.x, around.y);
+      opening = OpeningAround(sclera, iris->centre_px, iris->radius_px,
+                              options.max_opening_radius_mm * mm, mm);
+    }
     if (!opening) continue;
     const cv::Point2f circle_centre(static_cast<float>(opening->centre_px.x()),
                                     static_cast<float>(opening->centre_px.y()));

@@ -24,8 +24,22 @@
 
 namespace ensemble::gaze {
 
+// How the iris and the opening are located once the white of the eye is found.
+enum class EyeLocator {
+  kEdges,     // the iris locator (eye_centre.h), then rays through the white: sharp images
+  kDarkBlob,  // the darkest iris-sized blob (FindDarkBlob) and no opening: frontal images
+              // rendered from the studio's views, whose blur hides the edges; EyeTracker
+              // supplies head-fixed anchors in place of the corners
+};
+
 struct EyeFeatureOptions {
   double px_per_mm = 4;  // of the frontal image
+  EyeLocator locator = EyeLocator::kEdges;
+  // kDarkBlob: the iris radius the blob filter is tuned to, how far from the white of the eye
+  // the iris may lie, and how much darker (grey levels) than its surround it must be.
+  double iris_radius_mm = 5.75;
+  double blob_search_radius_mm = 10;
+  double min_blob_contrast = 20;
   // The white of the eye: saturation at most this, value (0–1) at least this.
   double sclera_max_saturation = 0.2;
   double sclera_min_value = 0.5;

@@ -8,3 +8,4 @@ ensemble_test(symmetry_plane_test SOURCES symmetry_plane_test.cc LIBS ensemble_g
 ensemble_test(eyeball_test SOURCES eyeball_test.cc LIBS ensemble_gaze)
 ensemble_test(eye_centre_render_test SOURCES eye_centre_render_test.cc LIBS ensemble_gaze ensemble_simulators opencv_imgproc)
 ensemble_test(eye_features_test SOURCES eye_features_test.cc LIBS ensemble_gaze ensemble_simulators opencv_imgproc LABELS slow)
+ensemble_test(face_grid_test SOURCES face_grid_test.cc LIBS ensemble_gaze ensemble_simulators LABELS slow SERIAL)

@@ -1,0 +1,231 @@
+// The gaze steps end to end (GazeEstimator) over a simulated scenario, both actors, the
+// 16-camera UXGA ring, the truth mesh as the reconstruction: the gaze error per eye (Eq. 21,
+// and its horizontal and vertical parts in the head's frame), how often a gaze is found, and
+// each step's time.
+//
+//   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--save DIR]
+//
+// Each actor's eyeballs are calibrated from the frames of the scenario's first 0.8 s, in which
+// the simulator has the actors look straight ahead; the rest are measured. --save writes each
+// measured face's frontal image (PNG) into DIR.
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <numbers>
+#include <string>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "reconstruct/gaze/gaze_estimator.h"
+#include "simulators/scenario.h"
+#include "tests/gaze/sim_views.h"
+
+namespace ensemble::gaze {
+namespace {
+
+constexpr double kDeg = 180 / std::numbers::pi;
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
+}
+
+// Yaw (to the head's left) and pitch (up) of a direction in the head's frame.
+Eigen::Vector2d YawPitch(const Eigen::Vector3d& d_in_world, const sim::PosedActor& actor) {
+  const Eigen::Vector3d x = actor.head_forward_in_world;
+  const Eigen::Vector3d y = actor.head_left_in_world;
+  const Eigen::Vector3d z = x.cross(y);
+  const Eigen::Vector3d d = d_in_world.normalized();
+  return {std::atan2(d.dot(y), d.dot(x)), std::asin(std::clamp(d.dot(z), -1.0, 1.0))};
+}
+
+struct Measured {
+  int frames = 0, found = 0;
+  std::vector<double> angle_deg[2], horizontal_deg[2], vertical_deg[2], mean_gaze_deg;
+};
+
+int Main(int argc, char** argv) {
+  std::string scenario_name = "handshake";
+  std::string save_dir;
+  int every = 5, max_frames = 0;
+  double px_per_mm = 4;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--scenario" && i + 1 < argc) {
+      scenario_name = argv[++i];
+    } else if (a == "--every" && i + 1 < argc) {
+      every = std::max(1, std::atoi(argv[++i]));
+    } else if (a == "--frames" && i + 1 < argc) {
+      max_frames = std::atoi(argv[++i]);
+    } else if (a == "--px-per-mm" && i + 1 < argc) {
+      px_per_mm = std::atof(argv[++i]);
+    } else if (a == "--save" && i + 1 < argc) {
+      save_dir = argv[++i];
+    } else {
+      std::fprintf(stderr,
+                   "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
+                   "[--px-per-mm S] [--save DIR]\n");
+      return 2;
+    }
+  }
+  const sim::Scenario* scenario = sim::FindScenario(scenario_name);
+  if (scenario == nullptr || scenario->kind != sim::SceneKind::kInteraction) {
+    std::fprintf(stderr, "no interaction scenario '%s' (%s)\n", scenario_name.c_str(),
+                 sim::ScenarioNames().c_str());
+    return 2;
+  }
+  sim::TakePlan plan;
+  plan.actors = {0, 1};
+  plan.frame_count = scenario->frame_count;
+  GazeEstimatorOptions options;
+  options.frontal_image.pixels_per_mm = px_per_mm;
+  GazeEstimator estimator = GazeEstimator::Create(options).value();
+
+  const int calibration_frames = static_cast<int>(0.8 * 25);
+  const int last =
+      max_frames > 0 ? std::min(max_frames, scenario->frame_count) : scenario->frame_count;
+  // Per actor: straight-ahead observations, then measured frames with their truth.
+  std::array<std::vector<FaceObservation>, 2> ahead;
+  std::array<std::vector<std::pair<FaceObservation, sim::PosedActor>>, 2> measured;
+  std::vector<GazeStepTimes> times;
+  std::vector<double> faces_per_frame;
+  for (int frame = 0; frame < last; frame += frame < calibration_frames ? 2 : every) {
+    const sim::SceneFrame scene_frame = sim::SampleScene(*scenario, plan, frame);
+    const testing::RenderedScene scene =
+        testing::RenderActors(scene_frame.actors, testing::AllCameras(), frame);
+    auto observed = estimator.Observe(scene.mesh, scene.views);
+    if (!observed.ok()) {
+      std::fprintf(stderr, "frame %d: %s\n", frame, observed.status().message().c_str());
+      continue;
+    }
+    times.push_back(observed->times);
+    faces_per_frame.push_back(static_cast<double>(observed->faces.size()));
+    for (std::size_t a = 0; a < scene.actors.size() && a < 2; ++a) {
+      const sim::PosedActor& actor = scene.actors[a];
+      // The face area nearest the front of this actor's head.
+      const FaceObservation* best = nullptr;
+      double best_m = 0.1;
+      for (const FaceObservation& o : observed->faces) {
+        const double d = (o.face.centre_in_world -
+                          (actor.head_centre_in_world + 0.08 * actor.head_forward_in_world))
+                             .norm();
+        if (d < best_m) best_m = d, best = &o;
+      }
+      if (best == nullptr) {
+        std::printf("frame %3d actor %zu: no face area\n", frame, a);
+        if (frame >= calibration_frames) measured[a].push_back({FaceObservation{}, actor});
+        continue;
+      }
+      // The face frame against the truth: the symmetry normal's angle, and where the truth
+      // eyes' midpoint lies in the estimated frame (the frontal window is centred on its origin).
+      const Eigen::Vector3d eyes_mid_in_face =
+          best->face_frame.world_from_face.Inverse() *
+          (0.5 * (actor.eye_centre_in_world[0] + actor.eye_centre_in_world[1]));
+      std::printf(
+          "frame %3d actor %zu: %d points, plane %s (normal off %.1f°, forward off %.1f°%s), truth "
+          "eyes at y %.0f"
+          " z %.0f mm, %s\n",
+          frame, a, best->feature_points, best->symmetry_plane_found ? "yes" : "no",
+          std::acos(
+              std::clamp(best->face_frame.LeftInWorld().dot(actor.head_left_in_world), -1.0, 1.0)) *
+              kDeg,
+          std::acos(std::clamp(best->face_frame.ForwardInWorld().dot(actor.head_forward_in_world),
+                               -1.0, 1.0)) *
+              kDeg,
+          best->head_profile_found ? " profile" : "", eyes_mid_in_face.y() * 1e3,
+          eyes_mid_in_face.z() * 1e3, best->eyes_found() ? "eyes found" : best->failure.c_str());
+      if (!save_dir.empty() && best->frontal) {
+        cv::Mat bgr;
+        cv::cvtColor(best->frontal->image, bgr, cv::COLOR_RGB2BGR);
+        cv::imwrite(save_dir + "/f" + std::to_string(frame) + "_a" + std::to_string(a) + ".png",
+                    bgr);
+      }
+      if (frame < calibration_frames) {
+        ahead[a].push_back(*best);
+      } else {
+        measured[a].push_back({*best, actor});
+      }
+    }
+  }
+
+  for (int a = 0; a < 2; ++a) {
+    std::vector<const FaceObservation*> pointers;
+    for (const FaceObservation& o : ahead[a]) pointers.push_back(&o);
+    auto models = CalibrateEyeballs(pointers, options.calibration);
+    std::array<EyeballModel, 2> eyeballs = {options.typical_eyeball, options.typical_eyeball};
+    if (models.ok()) {
+      eyeballs = *models;
+      std::printf(
+          "actor %d eyeballs: left d %.1f mm t %.3f s %.3f, right d %.1f mm t %.3f s %.3f"
+          " (%d frames)\n",
+          a, eyeballs[0].radius_m * 1e3, eyeballs[0].t, eyeballs[0].s, eyeballs[1].radius_m * 1e3,
+          eyeballs[1].t, eyeballs[1].s, eyeballs[0].frames);
+    } else {
+      std::printf("actor %d: calibration failed (%s); the typical eyeball stands in\n", a,
+                  models.status().message().c_str());
+    }
+    Measured m;
+    for (const auto& [o, actor] : measured[a]) {
+      ++m.frames;
+      const Gaze gaze = GazeFromObservation(o, eyeballs, options.iris_depth);
+      if (!(gaze.confidence > 0)) continue;
+      ++m.found;
+      const Rigid3d& world_from_face = o.face_frame.world_from_face;
+      for (int e = 0; e < 2; ++e) {
+        if (!(gaze.eyes[e].confidence > 0)) continue;
+        const Eigen::Vector3d g = world_from_face.rotation * gaze.eyes[e].gaze_in_face;
+        const Eigen::Vector3d t = actor.gaze_in_world[e];
+        m.angle_deg[e].push_back(std::acos(std::clamp(g.dot(t), -1.0, 1.0)) * kDeg);
+        const Eigen::Vector2d d = YawPitch(g, actor) - YawPitch(t, actor);
+        m.horizontal_deg[e].push_back(std::abs(d.x()) * kDeg);
+        m.vertical_deg[e].push_back(std::abs(d.y()) * kDeg);
+      }
+      const Eigen::Vector3d truth_mean =
+          (actor.gaze_in_world[0] + actor.gaze_in_world[1]).normalized();
+      m.mean_gaze_deg.push_back(
+          std::acos(std::clamp(gaze.mean_gaze_in_world.dot(truth_mean), -1.0, 1.0)) * kDeg);
+    }
+    std::printf("actor %d: gaze on %d of %d measured frames\n", a, m.found, m.frames);
+    const char* names[2] = {"left ", "right"};
+    for (int e = 0; e < 2; ++e) {
+      std::printf(
+          "  %s eye (%zu): angle median %.1f° p90 %.1f° | horizontal median %.1f° p90 "
+          "%.1f° | vertical median %.1f° p90 %.1f°\n",
+          names[e], m.angle_deg[e].size(), Percentile(m.angle_deg[e], 0.5),
+          Percentile(m.angle_deg[e], 0.9), Percentile(m.horizontal_deg[e], 0.5),
+          Percentile(m.horizontal_deg[e], 0.9), Percentile(m.vertical_deg[e], 0.5),
+          Percentile(m.vertical_deg[e], 0.9));
+    }
+    std::printf("  mean gaze: median %.1f° p90 %.1f°\n", Percentile(m.mean_gaze_deg, 0.5),
+                Percentile(m.mean_gaze_deg, 0.9));
+  }
+  std::vector<double> steps[6];
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    const double faces = std::max(1.0, faces_per_frame[i]);
+    steps[0].push_back(times[i].face_area_s / faces * 1e3);
+    steps[1].push_back(times[i].feature_points_s / faces * 1e3);
+    steps[2].push_back(times[i].symmetry_plane_s / faces * 1e3);
+    steps[3].push_back(times[i].frontal_image_s / faces * 1e3);
+    steps[4].push_back(times[i].eye_features_s / faces * 1e3);
+    steps[5].push_back(times[i].Total() / faces * 1e3);
+  }
+  const char* step_names[6] = {"face area",     "feature points", "symmetry plane",
+                               "frontal image", "eye features",   "total"};
+  std::printf("per face (ms, median over %zu frames):", times.size());
+  for (int s = 0; s < 6; ++s) std::printf(" %s %.0f;", step_names[s], Percentile(steps[s], 0.5));
+  std::printf("\n");
+  return 0;
+}
+
+}  // namespace
+}  // namespace ensemble::gaze
+
+int main(int argc, char** argv) {
+  return ensemble::gaze::Main(argc, argv);
+}

@@ -1,0 +1,228 @@
+#include "reconstruct/gaze/gaze_estimator.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <utility>
+
+namespace ensemble::gaze {
+
+namespace {
+
+class StepTimer {
+ public:
+  explicit StepTimer(double* seconds)
+      : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
+  ~StepTimer() {
+    *seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+  StepTimer(const StepTimer&) = delete;
+  StepTimer& operator=(const StepTimer&) = delete;
+
+ private:
+  double* seconds_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace
+
+Status GazeEstimatorOptions::Validate() const {
+  ENSEMBLE_RETURN_IF_ERROR(face_area.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(feature_points.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(symmetry_plane.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(frontal_image.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(eye_features.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(calibration.Validate());
+  if (!(typical_eyeball.radius_m >= calibration.min_radius_m &&
+        typical_eyeball.radius_m <= calibration.max_radius_m)) {
+    return InvalidArgument(
+        "typical_eyeball.radius_m must lie in the calibration's plausible "
+        "range [min_radius_m, max_radius_m]");
+  }
+  if (!(typical_eyeball.t > 0 && typical_eyeball.t < 1)) {
+    return InvalidArgument("typical_eyeball.t must lie in (0, 1): the iris between the corners");
+  }
+  return Status::Ok();
+}
+
+Result<GazeEstimator> GazeEstimator::Create(const GazeEstimatorOptions& options) {
+  GazeEstimatorOptions checked = options;
+  checked.eye_features.px_per_mm = options.frontal_image.pixels_per_mm;
+  ENSEMBLE_RETURN_IF_ERROR(checked.Validate());
+  ENSEMBLE_ASSIGN_OR_RETURN(FaceAreaFinder finder, FaceAreaFinder::Create(checked.face_area));
+  GazeEstimator estimator;
+  estimator.options_ = std::move(checked);
+  estimator.finder_ = std::make_shared<FaceAreaFinder>(std::move(finder));
+  return estimator;
+}
+
+Result<FrameObservation> GazeEstimator::Observe(const TriangleMesh& mesh,
+                                                const std::vector<GazeView>& views) {
+  FrameObservation frame;
+  FaceAreaResult areas;
+  {
+    StepTimer timer(&frame.times.face_area_s);
+    ENSEMBLE_ASSIGN_OR_RETURN(areas, finder_->Find(mesh, views));
+  }
+  frame.views_searched = areas.views_searched;
+  for (const FaceArea& face : areas.faces) {
+    frame.faces.push_back(ObserveFace(mesh, views, face, &frame.times));
+  }
+  return frame;
+}
+
+FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
+                                           const std::vector<GazeView>& views, const FaceArea& face,
+                                           GazeStepTimes* times) const {
+  FaceObservation o;
+  o.face = face;
+  std::vector<FacePoint3d> points;
+  {
+    StepTimer timer(&times->feature_points_s);
+    auto found = TriangulateFacePoints(mesh, face, views, options_.feature_points);
+    if (found.ok()) points = std::move(*found);
+  }
+  o.feature_points = static_cast<int>(points.size());
+  {
+    StepTimer timer(&times->symmetry_plane_s);
+    auto plane = EstimateSymmetryPlane(mesh, face, views, points, options_.symmetry_plane);
+    if (plane.ok()) {
+      o.symmetry_plane_found = true;
+      o.symmetry_plane = *plane;
+      o.face_frame = FaceFrameFromSymmetryPlane(*plane, face);
+      if (options_.use_head_profile) {
+        if (auto profile = FaceFrameFromHeadProfile(mesh, *plane, face)) {
+          o.face_frame = *profile;
+          o.head_profile_found = true;
+        }
+      }
+    } else {
+      o.face_frame = FaceFrameFrom(face.centre_in_world, face.direction_in_world);
+    }
+  }
+  {
+    StepTimer timer(&times->frontal_image_s);
+    auto frontal = RenderFrontalImage(mesh, o.face_frame, views, options_.frontal_image);
+    if (!frontal.ok()) {
+      o.failure = "frontal image: " + frontal.status().message();
+      return o;
+    }
+    o.frontal = std::make_shared<const FrontalImage>(std::move(*frontal));
+  }
+  StepTimer timer(&times->eye_features_s);
+  const double symmetry_column_px = o.frontal->PixelFromFace(0.0, 0.0).x();
+  auto eyes = FindFrontalEyes(o.frontal->image, symmetry_column_px, options_.eye_features);
+  if (!eyes.ok()) {
+    o.failure = "eye features: " + eyes.status().message();
+    return o;
+  }
+  o.frontal_eyes = *eyes;
+  if (!eyes->found) {
+    o.failure = "eye features: no pair of eye openings in the frontal image";
+    return o;
+  }
+  // The frontal image's u grows towards the actor's left (frontal_image.h): the eye at the
+  // larger column is the left one.
+  std::shared_ptr<const FrontalImage> frontal = o.frontal;
+  const BackProjection back_project =
+      [frontal](const Eigen::Vector2d& px) -> std::optional<Eigen::Vector3d> {
+    return frontal->SurfacePointInFace(px.x(), px.y());
+  };
+  o.eyes[0] = {eyes->features[1], back_project};
+  o.eyes[1] = {eyes->features[0], back_project};
+  if (options_.eye_features.locator == EyeLocator::kDarkBlob) {
+    for (int side = 0; side < 2; ++side) {
+      const double sign = side == 0 ? 1 : -1;  // the left eye at +y
+      const double inner_m = 1e-3 * sign * (options_.anchor_offset_mm - options_.anchor_half_mm);
+      const double outer_m = 1e-3 * sign * (options_.anchor_offset_mm + options_.anchor_half_mm);
+      // corner_a at the smaller u, as FindFrontalEyes orders them; u grows with y.
+      o.eyes[side].features.corner_a_px = o.frontal->PixelFromFace(std::min(inner_m, outer_m), 0.0);
+      o.eyes[side].features.corner_e_px = o.frontal->PixelFromFace(std::max(inner_m, outer_m), 0.0);
+    }
+  }
+  return o;
+}
+
+std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
+                                                  const SymmetryPlane& plane, const FaceArea& face,
+                                                  double head_radius_m) {
+  const Eigen::Vector3d y = plane.normal_in_world.normalized();
+  const Eigen::Vector3d x =
+      (face.direction_in_world - face.direction_in_world.dot(y) * y).normalized();
+  const Eigen::Vector3d z = x.cross(y);
+  const Eigen::Vector3d centre_guess =
+      plane.Mirror(face.centre_in_world) * 0.5 + face.centre_in_world * 0.5 - 0.09 * x;
+  // The profile: where the mesh's edges cross the plane (each edge once per triangle side).
+  std::vector<cv::Point2f> profile;
+  for (const auto& face_indices : mesh.faces) {
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t ia = face_indices[k], ib = face_indices[(k + 1) % 3];
+      if (ia > ib) continue;
+      const Eigen::Vector3d a = mesh.vertices_in_world[ia].cast<double>();
+      const Eigen::Vector3d b = mesh.vertices_in_world[ib].cast<double>();
+      const double da = plane.SignedDistance(a), db = plane.SignedDistance(b);
+      if ((da > 0) == (db > 0) || da == db) continue;
+      const Eigen::Vector3d d = a + (b - a) * (da / (da - db)) - centre_guess;
+      // Below the jaw the neck joins the head: those points are not the head's outline.
+      if (d.norm() > head_radius_m || d.dot(z) < -0.08) continue;
+      profile.emplace_back(static_cast<float>(d.dot(x)), static_cast<float>(d.dot(z)));
+    }
+  }
+  if (profile.size() < 20) return std::nullopt;
+  const cv::RotatedRect ellipse = cv::fitEllipseDirect(profile);
+  if (!(ellipse.size.width > 0) || !(ellipse.size.height > 0)) return std::nullopt;
+  const double angle = ellipse.angle * std::numbers::pi / 180;
+  // The rectangle's width runs along (cos, sin) of its angle, its height across.
+  const Eigen::Vector2d axes[2] = {{std::cos(angle), std::sin(angle)},
+                                   {-std::sin(angle), std::cos(angle)}};
+  const double semi[2] = {0.5 * ellipse.size.width, 0.5 * ellipse.size.height};
+  const int forward = std::abs(axes[0].x()) >= std::abs(axes[1].x()) ? 0 : 1;
+  Eigen::Vector2d f = axes[forward];
+  if (f.x() < 0) f = -f;
+  if (f.x() < std::cos(35 * std::numbers::pi / 180)) return std::nullopt;
+  const Eigen::Vector3d forward_in_world = (f.x() * x + f.y() * z).normalized();
+  const Eigen::Vector3d centre_in_world =
+      centre_guess + ellipse.center.x * x + ellipse.center.y * z;
+  FaceFrame frame;
+  Eigen::Matrix3d r;
+  r.col(0) = forward_in_world;
+  r.col(1) = y;
+  r.col(2) = forward_in_world.cross(y);
+  frame.world_from_face =
+      Rigid3d(Eigen::Quaterniond(r), centre_in_world + semi[forward] * forward_in_world);
+  return frame;
+}
+
+Result<std::array<EyeballModel, 2>> CalibrateEyeballs(
+    const std::vector<const FaceObservation*>& straight_ahead,
+    const EyeballCalibrationOptions& options) {
+  std::array<EyeballModel, 2> models;
+  for (int side = 0; side < 2; ++side) {
+    std::vector<EyeObservation> eye;
+    for (const FaceObservation* o : straight_ahead) {
+      if (o != nullptr && o->eyes_found()) eye.push_back(o->eyes[side]);
+    }
+    auto model = CalibrateEyeball(eye, options);
+    if (!model.ok()) {
+      return FailedPrecondition(
+          std::string(side == 0 ? "left" : "right") + " eye (" + std::to_string(eye.size()) +
+          " of " + std::to_string(straight_ahead.size()) +
+          " straight-ahead frames with both eyes found): " + model.status().message());
+    }
+    models[side] = *model;
+  }
+  return models;
+}
+
+Gaze GazeFromObservation(const FaceObservation& observation,
+                         const std::array<EyeballModel, 2>& eyeballs, IrisDepth iris_depth) {
+  if (!observation.eyes_found()) return Gaze{};
+  const EyeGaze left = EstimateEyeGaze(eyeballs[0], observation.eyes[0], iris_depth);
+  const EyeGaze right = EstimateEyeGaze(eyeballs[1], observation.eyes[1], iris_depth);
+  return CombineEyes(observation.face_frame, left, right);
+}
+
+}  // namespace ensemble::gaze

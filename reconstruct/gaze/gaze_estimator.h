@@ -1,0 +1,145 @@
+// The gaze steps of Section 3 joined: one frame's mesh and views in, each actor's face, face
+// frame, frontal image, eye features and gaze out; and the per-actor eyeball calibration from
+// frames in which the actor looks straight ahead.
+//
+//   mesh + views ──FaceAreaFinder (3.1.1)──► face areas M_f
+//     per face ──TriangulateFacePoints (3.1.3)──► feature points
+//              ──EstimateSymmetryPlane (3.1.4)──► symmetry plane ──► face frame
+//              ──RenderFrontalImage (3.2)──► virtual frontal image (the mesh as M_c)
+//              ──FindFrontalEyes (3.3)──► eye corners and iris centres
+//   per actor: straight-ahead observations ──CalibrateEyeballs──► eyeball models (d, t, s)
+//   per frame: observation + models ──GazeFromObservation (Eq. 19)──► gaze per eye, mean, apex
+//
+// Nothing is made up. A step that fails ends that face's chain with its reason in `failure`,
+// and its gaze has confidence 0; a symmetry plane that cannot be estimated (too few feature
+// points) falls back to the face area's direction with world up, and says so.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/status.h"
+#include "reconstruct/gaze/eye_features.h"
+#include "reconstruct/gaze/eyeball.h"
+#include "reconstruct/gaze/face_area.h"
+#include "reconstruct/gaze/face_frame.h"
+#include "reconstruct/gaze/feature_points.h"
+#include "reconstruct/gaze/frontal_image.h"
+#include "reconstruct/gaze/symmetry_plane.h"
+
+namespace ensemble::gaze {
+
+inline EyeFeatureOptions DarkBlobEyeFeatures() {
+  EyeFeatureOptions options;
+  options.locator = EyeLocator::kDarkBlob;
+  return options;
+}
+
+struct GazeEstimatorOptions {
+  FaceAreaOptions face_area;
+  FacePointOptions feature_points;
+  SymmetryPlaneOptions symmetry_plane;
+  FrontalImageOptions frontal_image;
+  // Its px_per_mm is set from frontal_image's; the frontal image from the studio's views is
+  // too blurred for the edge locator.
+  EyeFeatureOptions eye_features = DarkBlobEyeFeatures();
+  EyeballCalibrationOptions calibration;
+  IrisDepth iris_depth = IrisDepth::kOnEyeball;
+  // The eyeball before an actor is calibrated: an average adult's (iris diameter 11.5 mm, the
+  // iris halfway between the corners looking ahead).
+  EyeballModel typical_eyeball{0.0115, 0.5, 0.0, 0};
+  // The head's profile (FaceFrameFromHeadProfile) fixes the face frame's pitch and origin;
+  // false keeps the face area's.
+  bool use_head_profile = true;
+  // With EyeLocator::kDarkBlob the frontal image has no eye corners; these fixed points of the
+  // face frame stand in for them (the eyeball model's t and s are then the eyeball's place in
+  // the face frame): per eye, at height z = 0 and y = ±(anchor_offset_mm ∓ anchor_half_mm).
+  double anchor_offset_mm = 31;
+  double anchor_half_mm = 15;
+
+  Status Validate() const;
+};
+
+// Seconds per step for one frame (all faces of it).
+struct GazeStepTimes {
+  double face_area_s = 0;
+  double feature_points_s = 0;
+  double symmetry_plane_s = 0;
+  double frontal_image_s = 0;
+  double eye_features_s = 0;
+  double Total() const {
+    return face_area_s + feature_points_s + symmetry_plane_s + frontal_image_s + eye_features_s;
+  }
+};
+
+// One face of one frame, up to the eye features.
+struct FaceObservation {
+  FaceArea face;
+  int feature_points = 0;
+  bool symmetry_plane_found = false;  // false: the frame is the face area's direction + world up
+  bool head_profile_found = false;    // the frame's pitch and origin are the head profile's
+  SymmetryPlane symmetry_plane;
+  FaceFrame face_frame;
+  std::shared_ptr<const FrontalImage> frontal;  // null when it could not be rendered
+  FrontalEyes frontal_eyes;
+  // The eyes by side: [0] the actor's left, [1] the right; their back-projections read `frontal`.
+  std::array<EyeObservation, 2> eyes;
+  std::string failure;  // empty when both eyes were found; else the step that failed and why
+
+  bool eyes_found() const { return failure.empty(); }
+};
+
+struct FrameObservation {
+  std::vector<FaceObservation> faces;  // largest face area first
+  int views_searched = 0;
+  GazeStepTimes times;
+};
+
+// The face frame with the pitch and origin of the head's profile: the mesh's section by the
+// symmetry plane within `head_radius_m` of the head's centre (the face area's centre moved 9 cm
+// back), above the jaw, fitted by an ellipse in the plane. Its axis nearest the face area's
+// direction is x; the origin is where that axis leaves the profile at the front. nullopt when
+// too few vertices lie on the profile or the axis is more than 35° from the face area's
+// direction (then the profile is not a head's).
+std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
+                                                  const SymmetryPlane& plane, const FaceArea& face,
+                                                  double head_radius_m = 0.16);
+
+// Runs the steps on frames. Not for several threads at once (the face detector keeps state);
+// use one estimator per thread.
+class GazeEstimator {
+ public:
+  static Result<GazeEstimator> Create(const GazeEstimatorOptions& options);
+
+  // Every face of the frame, observed. No face is an empty result; a mesh or views the steps
+  // cannot use (no triangles, no views, a view without pixels) is an error.
+  Result<FrameObservation> Observe(const TriangleMesh& mesh, const std::vector<GazeView>& views);
+
+  const GazeEstimatorOptions& options() const { return options_; }
+
+ private:
+  GazeEstimator() = default;
+  FaceObservation ObserveFace(const TriangleMesh& mesh, const std::vector<GazeView>& views,
+                              const FaceArea& face, GazeStepTimes* times) const;
+
+  GazeEstimatorOptions options_;
+  std::shared_ptr<FaceAreaFinder> finder_;
+};
+
+// The eyeball models of one actor, [0] left and [1] right, from observations of frames in which
+// the actor looks straight ahead. Fails (FailedPrecondition, saying which eye and why) when an
+// eye has too few usable observations or an implausible model.
+Result<std::array<EyeballModel, 2>> CalibrateEyeballs(
+    const std::vector<const FaceObservation*>& straight_ahead,
+    const EyeballCalibrationOptions& options = {});
+
+// The gaze of a face from its observation and the actor's eyeball models: confidence 0 when
+// the eyes were not found (or neither eye's gaze could be estimated).
+Gaze GazeFromObservation(const FaceObservation& observation,
+                         const std::array<EyeballModel, 2>& eyeballs,
+                         IrisDepth iris_depth = IrisDepth::kOnEyeball);
+
+}  // namespace ensemble::gaze
