@@ -17,6 +17,7 @@ add_executable(ensemble
   cmd_config.cc
   cmd_demo.cc
   cmd_edit.cc
+  cmd_gaze.cc
   cmd_reconstruct.cc
   cmd_reconstruct_worker.cc
   cmd_sim.cc
@@ -25,4 +26,4 @@ add_executable(ensemble
 )
 ensemble_target_defaults(ensemble)
 target_include_directories(ensemble PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(ensemble PRIVATE ensemble_core ensemble_calib ensemble_capture ensemble_reconstruct ensemble_edit ensemble_simulators CLI11::CLI11 opencv_imgcodecs)
+target_link_libraries(ensemble PRIVATE ensemble_core ensemble_calib ensemble_capture ensemble_reconstruct ensemble_edit ensemble_gaze ensemble_simulators CLI11::CLI11 opencv_imgcodecs)

@@ -24,6 +24,7 @@ void RegisterCaptureCommand(CLI::App& app, RunFn* run);
 void RegisterConfigCommand(CLI::App& app, RunFn* run);
 void RegisterDemoCommand(CLI::App& app, RunFn* run);
 void RegisterEditCommand(CLI::App& app, RunFn* run);
+void RegisterGazeCommand(CLI::App& app, RunFn* run);
 void RegisterReconstructCommand(CLI::App& app, RunFn* run);
 // `ensemble reconstruct worker` (apps/cmd_reconstruct_worker.cc), a subcommand of `reconstruct`.
 void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run);

@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
   apps::RegisterConfigCommand(app, &run);
   apps::RegisterDemoCommand(app, &run);
   apps::RegisterEditCommand(app, &run);
+  apps::RegisterGazeCommand(app, &run);
   apps::RegisterReconstructCommand(app, &run);
   apps::RegisterSimCommand(app, &run);
   apps::RegisterStatusCommand(app, &run);

@@ -1,3 +1,6 @@
 ensemble_test(cli_test SOURCES cli_test.cc LIBS ensemble_core)
 add_dependencies(cli_test ensemble)
 target_compile_definitions(cli_test PRIVATE ENSEMBLE_BIN="$<TARGET_FILE:ensemble>")
+ensemble_test(gaze_cli_test SOURCES gaze_cli_test.cc LIBS ensemble_core LABELS slow)
+add_dependencies(gaze_cli_test ensemble)
+target_compile_definitions(gaze_cli_test PRIVATE ENSEMBLE_BIN="$<TARGET_FILE:ensemble>")
