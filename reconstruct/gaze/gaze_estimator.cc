@@ -139,8 +139,11 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
       const double inner_m = 1e-3 * sign * (options_.anchor_offset_mm - options_.anchor_half_mm);
       const double outer_m = 1e-3 * sign * (options_.anchor_offset_mm + options_.anchor_half_mm);
       // corner_a at the smaller u, as FindFrontalEyes orders them; u grows with y.
-      o.eyes[side].features.corner_a_px = o.frontal->PixelFromFace(std::min(inner_m, outer_m), 0.0);
-      o.eyes[side].features.corner_e_px = o.frontal->PixelFromFace(std::max(inner_m, outer_m), 0.0);
+      const double height_m = 1e-3 * options_.anchor_height_mm;
+      o.eyes[side].features.corner_a_px =
+          o.frontal->PixelFromFace(std::min(inner_m, outer_m), height_m);
+      o.eyes[side].features.corner_e_px =
+          o.frontal->PixelFromFace(std::max(inner_m, outer_m), height_m);
     }
   }
   return o;
@@ -148,30 +151,26 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
 
 std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
                                                   const SymmetryPlane& plane, const FaceArea& face,
-                                                  double head_radius_m) {
+                                                  double half_width_m, double head_radius_m) {
   const Eigen::Vector3d y = plane.normal_in_world.normalized();
   const Eigen::Vector3d x =
       (face.direction_in_world - face.direction_in_world.dot(y) * y).normalized();
   const Eigen::Vector3d z = x.cross(y);
   const Eigen::Vector3d centre_guess =
       plane.Mirror(face.centre_in_world) * 0.5 + face.centre_in_world * 0.5 - 0.09 * x;
-  // The profile: where the mesh's edges cross the plane (each edge once per triangle side).
+  // The profile: the mesh's vertices near the plane.
   std::vector<cv::Point2f> profile;
-  for (const auto& face_indices : mesh.faces) {
-    for (int k = 0; k < 3; ++k) {
-      const std::uint32_t ia = face_indices[k], ib = face_indices[(k + 1) % 3];
-      if (ia > ib) continue;
-      const Eigen::Vector3d a = mesh.vertices_in_world[ia].cast<double>();
-      const Eigen::Vector3d b = mesh.vertices_in_world[ib].cast<double>();
-      const double da = plane.SignedDistance(a), db = plane.SignedDistance(b);
-      if ((da > 0) == (db > 0) || da == db) continue;
-      const Eigen::Vector3d d = a + (b - a) * (da / (da - db)) - centre_guess;
-      // Below the jaw the neck joins the head: those points are not the head's outline.
-      if (d.norm() > head_radius_m || d.dot(z) < -0.08) continue;
-      profile.emplace_back(static_cast<float>(d.dot(x)), static_cast<float>(d.dot(z)));
-    }
+  for (const Eigen::Vector3f& v : mesh.vertices_in_world) {
+    const Eigen::Vector3d p = v.cast<double>();
+    if (std::abs(plane.SignedDistance(p)) > half_width_m) continue;
+    const Eigen::Vector3d d = p - centre_guess;
+    // Below the jaw the neck joins the head: those points are not the head's outline.
+    if (d.norm() > head_radius_m || d.dot(z) < -0.08) continue;
+    profile.emplace_back(static_cast<float>(d.dot(x)), static_cast<float>(d.dot(z)));
   }
   if (profile.size() < 20) return std::nullopt;
+  // (Refitting on the points near a first fit, or merging a tessellated head's repeated pole
+  // vertices, made the axis worse on the simulator's heads: 12° off instead of 0.2–8°.)
   const cv::RotatedRect ellipse = cv::fitEllipseDirect(profile);
   if (!(ellipse.size.width > 0) || !(ellipse.size.height > 0)) return std::nullopt;
   const double angle = ellipse.angle * std::numbers::pi / 180;

@@ -56,9 +56,12 @@ struct GazeEstimatorOptions {
   bool use_head_profile = true;
   // With EyeLocator::kDarkBlob the frontal image has no eye corners; these fixed points of the
   // face frame stand in for them (the eyeball model's t and s are then the eyeball's place in
-  // the face frame): per eye, at height z = 0 and y = ±(anchor_offset_mm ∓ anchor_half_mm).
+  // the face frame): per eye, at height z = anchor_height_mm and y = ±(anchor_offset_mm ∓
+  // anchor_half_mm). The defaults are where the eyes of the simulator's heads are (an adult's
+  // eyes are 31 ± 2 mm from the midline), so the typical eyeball is near them uncalibrated.
   double anchor_offset_mm = 31;
   double anchor_half_mm = 15;
+  double anchor_height_mm = 20;
 
   Status Validate() const;
 };
@@ -98,14 +101,15 @@ struct FrameObservation {
   GazeStepTimes times;
 };
 
-// The face frame with the pitch and origin of the head's profile: the mesh's section by the
-// symmetry plane within `head_radius_m` of the head's centre (the face area's centre moved 9 cm
-// back), above the jaw, fitted by an ellipse in the plane. Its axis nearest the face area's
-// direction is x; the origin is where that axis leaves the profile at the front. nullopt when
-// too few vertices lie on the profile or the axis is more than 35° from the face area's
-// direction (then the profile is not a head's).
+// The face frame with the pitch and origin of the head's profile: the mesh's vertices within
+// `half_width_m` of the symmetry plane and `head_radius_m` of the head's centre (the face area's
+// centre moved 9 cm back), above the jaw, fitted by an ellipse in the plane. Its axis nearest the
+// face area's direction is x; the origin is where that axis leaves the profile at the front.
+// nullopt when too few vertices lie on the profile or the axis is more than 35° from the face
+// area's direction (then the profile is not a head's).
 std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
                                                   const SymmetryPlane& plane, const FaceArea& face,
+                                                  double half_width_m = 0.004,
                                                   double head_radius_m = 0.16);
 
 // Runs the steps on frames. Not for several threads at once (the face detector keeps state);
