@@ -154,7 +154,26 @@ int Main(int argc, char** argv) {
     }
   }
 
+  const bool register_anchors = std::getenv("GAZE_BENCH_NO_REGISTRATION") == nullptr;
   for (int a = 0; a < 2; ++a) {
+    // The anchors follow the face's texture from the actor's first straight-ahead face.
+    const FaceObservation* reference = nullptr;
+    for (const FaceObservation& o : ahead[a]) {
+      if (reference == nullptr && o.eyes_found()) reference = &o;
+    }
+    int registered = 0, tried = 0;
+    if (register_anchors && reference != nullptr) {
+      const FaceObservation ref = *reference;
+      auto move = [&](FaceObservation* o) {
+        if (!o->eyes_found()) return;
+        ++tried;
+        const Status s = RegisterEyeAnchors(ref, o);
+        if (s.ok()) ++registered;
+      };
+      for (FaceObservation& o : ahead[a]) move(&o);
+      for (auto& [o, actor] : measured[a]) move(&o);
+      std::printf("actor %d: anchors registered on %d of %d faces\n", a, registered, tried);
+    }
     std::vector<const FaceObservation*> pointers;
     for (const FaceObservation& o : ahead[a]) pointers.push_back(&o);
     auto models = CalibrateEyeballs(pointers, options.calibration);

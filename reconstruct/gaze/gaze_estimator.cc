@@ -1,6 +1,7 @@
 #include "reconstruct/gaze/gaze_estimator.h"
 
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -193,6 +194,76 @@ std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
   frame.world_from_face =
       Rigid3d(Eigen::Quaterniond(r), centre_in_world + semi[forward] * forward_in_world);
   return frame;
+}
+
+Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
+                          double band_half_height_mm, double eye_mask_radius_mm,
+                          double min_correlation) {
+  if (!reference.frontal || !observation->frontal || !reference.eyes_found() ||
+      !observation->eyes_found()) {
+    return FailedPrecondition("eye anchors: both observations need a frontal image and eyes");
+  }
+  const FrontalImage& ref = *reference.frontal;
+  const FrontalImage& img = *observation->frontal;
+  if (ref.image.size() != img.image.size() || ref.pixels_per_m != img.pixels_per_m) {
+    return InvalidArgument("eye anchors: the frontal images differ in size or scale");
+  }
+  const double px_per_mm = ref.pixels_per_m / 1000;
+  // The band around the reference's eyes, at about 1 px/mm (the images are that blurred).
+  const double eyes_v = 0.5 * (reference.eyes[0].features.iris_centre_px.y() +
+                               reference.eyes[1].features.iris_centre_px.y());
+  const int top = std::max(0, static_cast<int>(eyes_v - band_half_height_mm * px_per_mm));
+  const int bottom =
+      std::min(ref.image.rows, static_cast<int>(eyes_v + band_half_height_mm * px_per_mm));
+  if (bottom - top < 8) return FailedPrecondition("eye anchors: the eyes' band is off the image");
+  const cv::Rect band(0, top, ref.image.cols, bottom - top);
+  const double scale = std::min(1.0, 1.0 / px_per_mm);
+  auto grey = [&](const FrontalImage& f) {
+    cv::Mat g, small;
+    cv::cvtColor(f.image(band), g, cv::COLOR_RGB2GRAY);
+    g.convertTo(g, CV_32F);
+    cv::resize(g, small, cv::Size(), scale, scale, cv::INTER_AREA);
+    return small;
+  };
+  const cv::Mat ref_grey = grey(ref), img_grey = grey(img);
+  cv::Mat mask(ref_grey.size(), CV_8UC1, cv::Scalar(0));
+  cv::Mat painted;
+  cv::resize(ref.state(band), painted, ref_grey.size(), 0, 0, cv::INTER_NEAREST);
+  mask.setTo(255, painted != static_cast<int>(FrontalPixelState::kEmpty));
+  for (const EyeObservation& eye : reference.eyes) {
+    const Eigen::Vector2d c = (eye.features.iris_centre_px - Eigen::Vector2d(0, top)) * scale;
+    cv::circle(mask, cv::Point(static_cast<int>(c.x()), static_cast<int>(c.y())),
+               static_cast<int>(eye_mask_radius_mm * px_per_mm * scale), cv::Scalar(0), -1);
+  }
+  if (4 * static_cast<std::size_t>(cv::countNonZero(mask)) < mask.total()) {
+    return FailedPrecondition("eye anchors: too little of the face around the eyes to register");
+  }
+  // ECC finds W with img(W(x)) ≈ ref(x): a reference point x is at x + t in this frame.
+  const cv::Point2d coarse = cv::phaseCorrelate(ref_grey, img_grey);
+  cv::Mat warp = (cv::Mat_<float>(2, 3) << 1, 0, coarse.x, 0, 1, coarse.y);
+  double correlation = 0;
+  try {
+    correlation = cv::findTransformECC(
+        ref_grey, img_grey, warp, cv::MOTION_TRANSLATION,
+        cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 60, 1e-4), mask, 3);
+  } catch (const cv::Exception& e) {
+    return FailedPrecondition(std::string("eye anchors: the registration did not converge: ") +
+                              e.what());
+  }
+  if (correlation < min_correlation) {
+    return FailedPrecondition("eye anchors: the frontal images correlate " +
+                              std::to_string(correlation) + " after registration, below " +
+                              std::to_string(min_correlation));
+  }
+  const Eigen::Vector2d shift(warp.at<float>(0, 2) / scale, warp.at<float>(1, 2) / scale);
+  for (int side = 0; side < 2; ++side) {
+    EyeFeatures2d& f = observation->eyes[side].features;
+    const EyeFeatures2d& r = reference.eyes[side].features;
+    f.corner_a_px = r.corner_a_px + shift;
+    f.corner_e_px = r.corner_e_px + shift;
+  }
+  observation->anchor_shift_px = shift;
+  return Status::Ok();
 }
 
 Result<std::array<EyeballModel, 2>> CalibrateEyeballs(

@@ -90,6 +90,7 @@ struct FaceObservation {
   FrontalEyes frontal_eyes;
   // The eyes by side: [0] the actor's left, [1] the right; their back-projections read `frontal`.
   std::array<EyeObservation, 2> eyes;
+  Eigen::Vector2d anchor_shift_px = Eigen::Vector2d::Zero();  // RegisterEyeAnchors' shift
   std::string failure;  // empty when both eyes were found; else the step that failed and why
 
   bool eyes_found() const { return failure.empty(); }
@@ -111,6 +112,17 @@ std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
                                                   const SymmetryPlane& plane, const FaceArea& face,
                                                   double half_width_m = 0.004,
                                                   double head_radius_m = 0.16);
+
+// Moves the eye anchors of `observation` (EyeLocator::kDarkBlob) with the face's texture: the
+// translation that registers its frontal image onto `reference`'s (an observation of the same
+// actor, e.g. its first straight-ahead one) over the band of the face around the eyes, the eyes
+// themselves left out (they move), by phase correlation refined by ECC. The face frame's origin
+// and pitch wander by millimetres between frames; the skin around the eyes does not move
+// against the eyeballs. Leaves the anchors and returns an error when the images do not register
+// (too little overlap, the correlation below `min_correlation`).
+Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
+                          double band_half_height_mm = 25, double eye_mask_radius_mm = 10,
+                          double min_correlation = 0.7);
 
 // Runs the steps on frames. Not for several threads at once (the face detector keeps state);
 // use one estimator per thread.
