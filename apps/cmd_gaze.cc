@@ -3,8 +3,10 @@
 // `ensemble edit` reads in its place.
 //
 //   take (views + calibration) + meshes (--recon, or the simulator's truth meshes)
-//     ──straight-ahead frames──► GazeEstimator::Observe ──► CalibrateEyeballs per actor
-//     ──every frame first..last──► Observe ──► faces assigned to actors ──► GazeFromObservation
+//     ──straight-ahead frames──► GazeEstimator::Observe ──► each actor's reference face
+//     ──RegisterEyeAnchors onto it──► CalibrateEyeballs per actor
+//     ──every frame first..last──► Observe ──► faces assigned to actors ──► RegisterEyeAnchors
+//     ──► GazeFromObservation
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -519,7 +521,33 @@ int Run(const GazeFlags& flags) {
     ahead_observed.emplace(f, std::move(o));
   }
 
-  // 2. Each actor's eyeballs.
+  // 2. Each actor's reference face (its first straight-ahead one with both eyes), on whose
+  // texture every face's eye anchors are registered, and its eyeballs.
+  std::map<std::string, gaze::FaceObservation> references;
+  for (const auto& [f, o] : ahead_observed) {
+    for (const auto& [actor, face] : o.assigned) {
+      const gaze::FaceObservation& candidate = o.observation.faces[face];
+      if (!references.count(actor) && candidate.eyes_found()) references[actor] = candidate;
+    }
+  }
+  // A face whose anchors cannot follow the reference's texture gives no gaze: its anchors would
+  // be the face frame's, which wanders by millimetres.
+  auto register_anchors = [&](const std::string& actor, gaze::FaceObservation* face) {
+    if (!face->eyes_found()) return;
+    const auto ref = references.find(actor);
+    const Status registered =
+        ref == references.end()
+            ? FailedPrecondition("eye anchors: no straight-ahead face of this actor with both eyes")
+            : gaze::RegisterEyeAnchors(ref->second, face);
+    if (!registered.ok()) face->failure = registered.message();
+  };
+  for (auto& [f, o] : ahead_observed) {
+    for (const auto& [actor, face] : o.assigned) {
+      register_anchors(actor, &o.observation.faces[face]);
+    }
+  }
+
+  // 3. Each actor's eyeballs.
   struct Eyeballs {
     std::array<gaze::EyeballModel, 2> models;
     bool calibrated = false;
@@ -572,7 +600,7 @@ int Run(const GazeFlags& flags) {
     return it->second;
   };
 
-  // 3. Every wanted frame's gaze.
+  // 4. Every wanted frame's gaze.
   std::map<std::int64_t, std::map<std::string, ActorGaze>> results;
   std::map<std::int64_t, std::string> frame_failure;
   auto record = [&](std::int64_t f, const Observed& o) {
@@ -582,7 +610,9 @@ int Run(const GazeFlags& flags) {
     }
     auto& r = results[f];
     for (const auto& [actor, face] : o.assigned) {
-      r[actor] = GazeOf(o.observation.faces[face], eyeballs_of(actor).models, options.iris_depth);
+      gaze::FaceObservation registered = o.observation.faces[face];
+      register_anchors(actor, &registered);
+      r[actor] = GazeOf(registered, eyeballs_of(actor).models, options.iris_depth);
     }
   };
   for (const auto& [f, o] : ahead_observed) {
@@ -596,7 +626,7 @@ int Run(const GazeFlags& flags) {
     record(f, o);
   }
 
-  // 4. gaze.json: every frame, every actor.
+  // 5. gaze.json: every frame, every actor.
   std::map<std::string, int> confident;
   nlohmann::json frames_json = nlohmann::json::array();
   for (std::int64_t f = 0; f < frame_count; ++f) {
