@@ -3,7 +3,12 @@
 // and its horizontal and vertical parts in the head's frame), how often a gaze is found, and
 // each step's time.
 //
-//   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--save DIR]
+//   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--face-surface]
+//              [--save DIR]
+//
+// The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
+// the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
+// super-resolution.
 //
 // Each actor's eyeballs are calibrated from the frames of the scenario's first 0.8 s, in which
 // the simulator has the actors look straight ahead; the rest are measured. --save writes each
@@ -55,6 +60,7 @@ int Main(int argc, char** argv) {
   std::string save_dir;
   int every = 5, max_frames = 0;
   double px_per_mm = 4;
+  bool face_surface = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -65,12 +71,14 @@ int Main(int argc, char** argv) {
       max_frames = std::atoi(argv[++i]);
     } else if (a == "--px-per-mm" && i + 1 < argc) {
       px_per_mm = std::atof(argv[++i]);
+    } else if (a == "--face-surface") {
+      face_surface = true;
     } else if (a == "--save" && i + 1 < argc) {
       save_dir = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
-                   "[--px-per-mm S] [--save DIR]\n");
+                   "[--px-per-mm S] [--face-surface] [--save DIR]\n");
       return 2;
     }
   }
@@ -85,6 +93,7 @@ int Main(int argc, char** argv) {
   plan.frame_count = scenario->frame_count;
   GazeEstimatorOptions options;
   options.frontal_image.pixels_per_mm = px_per_mm;
+  options.face_surface = face_surface;
   GazeEstimator estimator = GazeEstimator::Create(options).value();
 
   const int calibration_frames = static_cast<int>(0.8 * 25);
@@ -224,20 +233,21 @@ int Main(int argc, char** argv) {
     std::printf("  mean gaze: median %.1f° p90 %.1f°\n", Percentile(m.mean_gaze_deg, 0.5),
                 Percentile(m.mean_gaze_deg, 0.9));
   }
-  std::vector<double> steps[6];
+  std::vector<double> steps[7];
   for (std::size_t i = 0; i < times.size(); ++i) {
     const double faces = std::max(1.0, faces_per_frame[i]);
     steps[0].push_back(times[i].face_area_s / faces * 1e3);
     steps[1].push_back(times[i].feature_points_s / faces * 1e3);
     steps[2].push_back(times[i].symmetry_plane_s / faces * 1e3);
-    steps[3].push_back(times[i].frontal_image_s / faces * 1e3);
-    steps[4].push_back(times[i].eye_features_s / faces * 1e3);
-    steps[5].push_back(times[i].Total() / faces * 1e3);
+    steps[3].push_back(times[i].face_surface_s / faces * 1e3);
+    steps[4].push_back(times[i].frontal_image_s / faces * 1e3);
+    steps[5].push_back(times[i].eye_features_s / faces * 1e3);
+    steps[6].push_back(times[i].Total() / faces * 1e3);
   }
-  const char* step_names[6] = {"face area",     "feature points", "symmetry plane",
+  const char* step_names[7] = {"face area",     "feature points", "symmetry plane", "face surface",
                                "frontal image", "eye features",   "total"};
   std::printf("per face (ms, median over %zu frames):", times.size());
-  for (int s = 0; s < 6; ++s) std::printf(" %s %.0f;", step_names[s], Percentile(steps[s], 0.5));
+  for (int s = 0; s < 7; ++s) std::printf(" %s %.0f;", step_names[s], Percentile(steps[s], 0.5));
   std::printf("\n");
   return 0;
 }

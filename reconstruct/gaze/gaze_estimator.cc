@@ -37,6 +37,7 @@ Status GazeEstimatorOptions::Validate() const {
   ENSEMBLE_RETURN_IF_ERROR(frontal_image.Validate());
   ENSEMBLE_RETURN_IF_ERROR(eye_features.Validate());
   ENSEMBLE_RETURN_IF_ERROR(calibration.Validate());
+  ENSEMBLE_RETURN_IF_ERROR(face_grid.Validate());
   if (!(typical_eyeball.radius_m >= calibration.min_radius_m &&
         typical_eyeball.radius_m <= calibration.max_radius_m)) {
     return InvalidArgument(
@@ -106,7 +107,17 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
   }
   {
     StepTimer timer(&times->frontal_image_s);
-    auto frontal = RenderFrontalImage(mesh, o.face_frame, views, options_.frontal_image);
+    // M_c where it can be made; the whole mesh still hides the face from views.
+    std::optional<FaceGridSurface> surface;
+    if (options_.face_surface) {
+      StepTimer surface_timer(&times->face_surface_s);
+      auto grid = ReconstructFaceSurface(mesh, o.face_frame, views, options_.face_grid);
+      if (grid.ok()) surface = std::move(*grid);
+    }
+    o.face_surface_used = surface.has_value();
+    auto frontal = surface ? RenderFrontalImage(surface->mesh, o.face_frame, views,
+                                                options_.frontal_image, &mesh)
+                           : RenderFrontalImage(mesh, o.face_frame, views, options_.frontal_image);
     if (!frontal.ok()) {
       o.failure = "frontal image: " + frontal.status().message();
       return o;

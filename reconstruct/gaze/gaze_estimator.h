@@ -26,6 +26,7 @@
 #include "reconstruct/gaze/eyeball.h"
 #include "reconstruct/gaze/face_area.h"
 #include "reconstruct/gaze/face_frame.h"
+#include "reconstruct/gaze/face_grid.h"
 #include "reconstruct/gaze/feature_points.h"
 #include "reconstruct/gaze/frontal_image.h"
 #include "reconstruct/gaze/symmetry_plane.h"
@@ -51,6 +52,10 @@ struct GazeEstimatorOptions {
   // The eyeball before an actor is calibrated: an average adult's (iris diameter 11.5 mm, the
   // iris halfway between the corners looking ahead).
   EyeballModel typical_eyeball{0.0115, 0.5, 0.0, 0};
+  // The frontal image is rendered from the face surface M_c of 3.1.5 (face_grid.h; 0.6–1.4 s
+  // per face) when true, from the input mesh when false (the ablation's "no symmetry prior").
+  bool face_surface = false;
+  FaceGridOptions face_grid;
   // The head's profile (FaceFrameFromHeadProfile) fixes the face frame's pitch and origin;
   // false keeps the face area's.
   bool use_head_profile = true;
@@ -71,10 +76,12 @@ struct GazeStepTimes {
   double face_area_s = 0;
   double feature_points_s = 0;
   double symmetry_plane_s = 0;
+  double face_surface_s = 0;
   double frontal_image_s = 0;
   double eye_features_s = 0;
   double Total() const {
-    return face_area_s + feature_points_s + symmetry_plane_s + frontal_image_s + eye_features_s;
+    return face_area_s + feature_points_s + symmetry_plane_s + face_surface_s + frontal_image_s +
+           eye_features_s;
   }
 };
 
@@ -86,6 +93,7 @@ struct FaceObservation {
   bool head_profile_found = false;    // the frame's pitch and origin are the head profile's
   SymmetryPlane symmetry_plane;
   FaceFrame face_frame;
+  bool face_surface_used = false;               // the frontal image shows M_c (else the input mesh)
   std::shared_ptr<const FrontalImage> frontal;  // null when it could not be rendered
   FrontalEyes frontal_eyes;
   // The eyes by side: [0] the actor's left, [1] the right; their back-projections read `frontal`.
