@@ -533,7 +533,7 @@ int Run(const GazeFlags& flags) {
   // A face whose anchors cannot follow the reference's texture gives no gaze: its anchors would
   // be the face frame's, which wanders by millimetres.
   auto register_anchors = [&](const std::string& actor, gaze::FaceObservation* face) {
-    if (!face->eyes_found()) return;
+    if (!face->frontal) return;
     const auto ref = references.find(actor);
     const Status registered =
         ref == references.end()

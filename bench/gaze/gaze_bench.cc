@@ -174,10 +174,11 @@ int Main(int argc, char** argv) {
     if (register_anchors && reference != nullptr) {
       const FaceObservation ref = *reference;
       auto move = [&](FaceObservation* o) {
-        if (!o->eyes_found()) return;
+        if (!o->frontal) return;
         ++tried;
         const Status s = RegisterEyeAnchors(ref, o);
         if (s.ok()) ++registered;
+        if (!s.ok()) std::printf("  %s\n", s.message().c_str());
       };
       for (FaceObservation& o : ahead[a]) move(&o);
       for (auto& [o, actor] : measured[a]) move(&o);

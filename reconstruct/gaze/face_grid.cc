@@ -11,6 +11,7 @@
 
 #include "core/parallel.h"
 #include "reconstruct/gaze/feature_points.h"
+#include "reconstruct/gaze/rasterize.h"
 
 namespace ensemble::gaze {
 namespace {
@@ -23,30 +24,6 @@ constexpr double kMinPhotoShare = 0.1;
 
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-// A triangle's 2D rasterization over integer points in [x0, x1) × [y0, y1): calls
-// fn(x, y, b0, b1, b2) with the barycentric weights of every point inside it. (The same as the
-// private one in frontal_image.cc, which this file cannot reach.)
-template <typename Fn>
-void RasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
-                       int x0, int y0, int x1, int y1, Fn&& fn) {
-  const double area = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
-  if (!(std::abs(area) > 1e-12)) return;
-  const int bx0 = std::max(x0, static_cast<int>(std::ceil(std::min({a.x(), b.x(), c.x()}))));
-  const int bx1 = std::min(x1 - 1, static_cast<int>(std::floor(std::max({a.x(), b.x(), c.x()}))));
-  const int by0 = std::max(y0, static_cast<int>(std::ceil(std::min({a.y(), b.y(), c.y()}))));
-  const int by1 = std::min(y1 - 1, static_cast<int>(std::floor(std::max({a.y(), b.y(), c.y()}))));
-  const double inv = 1.0 / area;
-  for (int y = by0; y <= by1; ++y) {
-    for (int x = bx0; x <= bx1; ++x) {
-      const double w0 = ((b.x() - x) * (c.y() - y) - (b.y() - y) * (c.x() - x)) * inv;
-      const double w1 = ((c.x() - x) * (a.y() - y) - (c.y() - y) * (a.x() - x)) * inv;
-      const double w2 = 1.0 - w0 - w1;
-      if (w0 < -1e-9 || w1 < -1e-9 || w2 < -1e-9) continue;
-      fn(x, y, w0, w1, w2);
-    }
-  }
 }
 
 // The grid's layout and per-node state while it is being built.

@@ -1,5 +1,7 @@
 #include "reconstruct/gaze/gaze_estimator.h"
 
+#include "reconstruct/gaze/dark_blob.h"
+
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -208,12 +210,15 @@ std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
 }
 
 Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
-                          double band_half_height_mm, double eye_mask_radius_mm,
-                          double min_correlation) {
-  if (!reference.frontal || !observation->frontal || !reference.eyes_found() ||
-      !observation->eyes_found()) {
-    return FailedPrecondition("eye anchors: both observations need a frontal image and eyes");
+                          const EyeAnchorOptions& options) {
+  if (!reference.frontal || !reference.eyes_found() || !observation->frontal) {
+    return FailedPrecondition(
+        "eye anchors: the reference needs a frontal image with both eyes, the observation a "
+        "frontal image");
   }
+  const double band_half_height_mm = options.band_half_height_mm;
+  const double eye_mask_radius_mm = options.eye_mask_radius_mm;
+  const double min_correlation = options.min_correlation;
   const FrontalImage& ref = *reference.frontal;
   const FrontalImage& img = *observation->frontal;
   if (ref.image.size() != img.image.size() || ref.pixels_per_m != img.pixels_per_m) {
@@ -267,13 +272,32 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
                               std::to_string(min_correlation));
   }
   const Eigen::Vector2d shift(warp.at<float>(0, 2) / scale, warp.at<float>(1, 2) / scale);
+  cv::Mat frame_grey;
+  cv::cvtColor(img.image, frame_grey, cv::COLOR_RGB2GRAY);
+  std::shared_ptr<const FrontalImage> frontal = observation->frontal;
+  const BackProjection back_project =
+      [frontal](const Eigen::Vector2d& px) -> std::optional<Eigen::Vector3d> {
+    return frontal->SurfacePointInFace(px.x(), px.y());
+  };
+  int irises = 0;
   for (int side = 0; side < 2; ++side) {
     EyeFeatures2d& f = observation->eyes[side].features;
     const EyeFeatures2d& r = reference.eyes[side].features;
     f.corner_a_px = r.corner_a_px + shift;
     f.corner_e_px = r.corner_e_px + shift;
+    f.iris_radius_px = options.iris_radius_mm * px_per_mm;
+    f.confidence = 0;
+    const auto blob = FindDarkBlob(frame_grey, r.iris_centre_px + shift,
+                                   options.iris_search_mm * px_per_mm, f.iris_radius_px);
+    if (blob && blob->contrast >= options.min_iris_contrast) {
+      f.iris_centre_px = blob->centre_px;
+      f.confidence = std::min(1.0, blob->contrast / (2 * options.min_iris_contrast));
+      ++irises;
+    }
+    observation->eyes[side].back_project = back_project;
   }
   observation->anchor_shift_px = shift;
+  observation->failure = irises == 2 ? "" : "eyes: no iris near the reference's after registration";
   return Status::Ok();
 }
 

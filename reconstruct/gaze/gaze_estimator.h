@@ -121,16 +121,29 @@ std::optional<FaceFrame> FaceFrameFromHeadProfile(const TriangleMesh& mesh,
                                                   double half_width_m = 0.004,
                                                   double head_radius_m = 0.16);
 
-// Moves the eye anchors of `observation` (EyeLocator::kDarkBlob) with the face's texture: the
-// translation that registers its frontal image onto `reference`'s (an observation of the same
-// actor, e.g. its first straight-ahead one) over the band of the face around the eyes, the eyes
-// themselves left out (they move), by phase correlation refined by ECC. The face frame's origin
-// and pitch wander by millimetres between frames; the skin around the eyes does not move
-// against the eyeballs. Leaves the anchors and returns an error when the images do not register
-// (too little overlap, the correlation below `min_correlation`).
+struct EyeAnchorOptions {
+  // The band of the face registered: this far above and below the reference's eyes, less a disc
+  // of eye_mask_radius_mm around each of its irises (the eyes move against the skin).
+  double band_half_height_mm = 25;
+  double eye_mask_radius_mm = 10;
+  double min_correlation = 0.9;  // ECC's, after registration
+  // Each iris is the dark blob (dark_blob.h) of iris_radius_mm within iris_search_mm of where
+  // the reference's iris is after the shift, at least min_iris_contrast grey levels dark.
+  double iris_radius_mm = 5.75;
+  double iris_search_mm = 6;
+  double min_iris_contrast = 20;
+};
+
+// The eyes of `observation` followed from `reference` (an observation of the same actor with
+// both eyes found, e.g. its first straight-ahead one), for EyeLocator::kDarkBlob: the
+// translation that registers the frontal images over the skin around the eyes (phase
+// correlation refined by ECC) moves the reference's anchors, and each iris is looked for near
+// the reference's, moved likewise. The face frame's origin and pitch wander by millimetres
+// between frames; the skin around the eyes does not move against the eyeballs. On success the
+// observation's eyes are set (failure cleared when both irises are found); an error (the images
+// do not register) leaves them as they were.
 Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
-                          double band_half_height_mm = 25, double eye_mask_radius_mm = 10,
-                          double min_correlation = 0.7);
+                          const EyeAnchorOptions& options = {});
 
 // Runs the steps on frames. Not for several threads at once (the face detector keeps state);
 // use one estimator per thread.
