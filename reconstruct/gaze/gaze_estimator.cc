@@ -30,6 +30,14 @@ class StepTimer {
   std::chrono::steady_clock::time_point start_;
 };
 
+// A frontal pixel to the surface point it shows; the function keeps the image alive.
+BackProjection BackProjectionOf(std::shared_ptr<const FrontalImage> frontal) {
+  return
+      [frontal = std::move(frontal)](const Eigen::Vector2d& px) -> std::optional<Eigen::Vector3d> {
+        return frontal->SurfacePointInFace(px.x(), px.y());
+      };
+}
+
 }  // namespace
 
 Status GazeEstimatorOptions::Validate() const {
@@ -107,16 +115,16 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
       o.face_frame = FaceFrameFrom(face.centre_in_world, face.direction_in_world);
     }
   }
+  // M_c where it can be made; the whole mesh still hides the face from views.
+  std::optional<FaceGridSurface> surface;
+  if (options_.face_surface) {
+    StepTimer timer(&times->face_surface_s);
+    auto grid = ReconstructFaceSurface(mesh, o.face_frame, views, options_.face_grid);
+    if (grid.ok()) surface = std::move(*grid);
+  }
+  o.face_surface_used = surface.has_value();
   {
     StepTimer timer(&times->frontal_image_s);
-    // M_c where it can be made; the whole mesh still hides the face from views.
-    std::optional<FaceGridSurface> surface;
-    if (options_.face_surface) {
-      StepTimer surface_timer(&times->face_surface_s);
-      auto grid = ReconstructFaceSurface(mesh, o.face_frame, views, options_.face_grid);
-      if (grid.ok()) surface = std::move(*grid);
-    }
-    o.face_surface_used = surface.has_value();
     auto frontal = surface ? RenderFrontalImage(surface->mesh, o.face_frame, views,
                                                 options_.frontal_image, &mesh)
                            : RenderFrontalImage(mesh, o.face_frame, views, options_.frontal_image);
@@ -140,11 +148,7 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
   }
   // The frontal image's u grows towards the actor's left (frontal_image.h): the eye at the
   // larger column is the left one.
-  std::shared_ptr<const FrontalImage> frontal = o.frontal;
-  const BackProjection back_project =
-      [frontal](const Eigen::Vector2d& px) -> std::optional<Eigen::Vector3d> {
-    return frontal->SurfacePointInFace(px.x(), px.y());
-  };
+  const BackProjection back_project = BackProjectionOf(o.frontal);
   o.eyes[0] = {eyes->features[1], back_project};
   o.eyes[1] = {eyes->features[0], back_project};
   if (options_.eye_features.locator == EyeLocator::kDarkBlob) {
@@ -274,11 +278,7 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
   const Eigen::Vector2d shift(warp.at<float>(0, 2) / scale, warp.at<float>(1, 2) / scale);
   cv::Mat frame_grey;
   cv::cvtColor(img.image, frame_grey, cv::COLOR_RGB2GRAY);
-  std::shared_ptr<const FrontalImage> frontal = observation->frontal;
-  const BackProjection back_project =
-      [frontal](const Eigen::Vector2d& px) -> std::optional<Eigen::Vector3d> {
-    return frontal->SurfacePointInFace(px.x(), px.y());
-  };
+  const BackProjection back_project = BackProjectionOf(observation->frontal);
   int irises = 0;
   for (int side = 0; side < 2; ++side) {
     EyeFeatures2d& f = observation->eyes[side].features;
