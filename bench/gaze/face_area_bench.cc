@@ -21,11 +21,7 @@
 namespace ensemble::gaze {
 namespace {
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
-}
+using bench::Percentile;
 
 int Main(int argc, char** argv) {
   std::string scenario_name = "handshake";

@@ -26,6 +26,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "bench/bench_stats.h"
 #include "reconstruct/gaze/gaze_estimator.h"
 #include "simulators/scenario.h"
 #include "tests/gaze/sim_views.h"
@@ -35,11 +36,7 @@ namespace {
 
 constexpr double kDeg = 180 / std::numbers::pi;
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
-}
+using bench::Percentile;
 
 // Yaw (to the head's left) and pitch (up) of a direction in the head's frame.
 Eigen::Vector2d YawPitch(const Eigen::Vector3d& d_in_world, const sim::PosedActor& actor) {
