@@ -3,6 +3,7 @@
 // cleanly and finalizes the take.
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <iostream>
@@ -28,6 +29,7 @@ struct CaptureFlags {
   std::string config;
   double duration_s = 10;
   std::string record;
+  int record_buffer_mib = capture::PipelineOptions().record_buffer_mib;
   std::string sim_take;
 };
 
@@ -95,6 +97,7 @@ int RunCapture(const CaptureFlags& flags) {
   options.frames_endpoint = config->transport.frames_endpoint;
   options.health_endpoint = config->transport.health_endpoint;
   options.record_dir = flags.record;
+  options.record_buffer_mib = flags.record_buffer_mib;
   if (!takes.empty()) {
     if (auto calib = takes.begin()->second->ReadCalibration(); calib.ok())
       options.calibration = *calib;
@@ -183,9 +186,17 @@ int RunCapture(const CaptureFlags& flags) {
               << report->assembly.missing_per_camera.at(c.id) << " missing from sets\n";
   }
   if (pulses) std::cout << "trigger box " << box->serial() << ": " << *pulses << " pulses\n";
-  if (!report->take_dir.empty())
+  if (!report->take_dir.empty()) {
     std::cout << "recorded " << report->frame_sets_recorded << " frame sets to " << report->take_dir
-              << "\n";
+              << " (at most " << std::llround(report->record_backlog_peak_mib)
+              << " MiB waiting for the disk)\n";
+  }
+  if (report->frame_sets_not_recorded > 0) {
+    std::cerr << "ensemble capture: " << report->frame_sets_not_recorded
+              << " frame sets were NOT recorded: the disk did not keep up. Record to a faster "
+                 "disk or raise --record-buffer.\n";
+    return kExitFailure;
+  }
   return kExitOk;
 }
 
@@ -201,6 +212,11 @@ void RegisterCaptureCommand(CLI::App& app, RunFn* run) {
       ->capture_default_str();
   capture->add_option("--record", flags->record,
                       "Record a take into this directory (must not hold one)");
+  capture
+      ->add_option("--record-buffer", flags->record_buffer_mib,
+                   "MiB of RAM for frame sets not yet on disk: how long a disk stall the take "
+                   "survives (16 VGA cameras at 25 Hz fill 117 MiB a second)")
+      ->capture_default_str();
   capture->add_option(
       "--sim-take", flags->sim_take,
       "A rendered take (`ensemble sim render`) that sim cameras play, unless their address is one");

@@ -24,6 +24,8 @@ nlohmann::json ToJson(const StudioHealth& h) {
           {"frame_sets", {{"complete", h.complete_sets}, {"incomplete", h.incomplete_sets}}},
           {"latency_ms", {{"p50", h.latency_p50_ms}, {"p99", h.latency_p99_ms}}},
           {"frame_sets_recorded", h.frame_sets_recorded},
+          {"frame_sets_not_recorded", h.frame_sets_not_recorded},
+          {"record_backlog_mib", h.record_backlog_mib},
           {"take_dir", h.take_dir}};
 }
 
@@ -51,6 +53,9 @@ Result<StudioHealth> StudioHealthFromJson(const nlohmann::json& j) {
     h.latency_p50_ms = j.at("latency_ms").at("p50").get<double>();
     h.latency_p99_ms = j.at("latency_ms").at("p99").get<double>();
     h.frame_sets_recorded = j.at("frame_sets_recorded").get<std::int64_t>();
+    // Absent from the health of older builds.
+    h.frame_sets_not_recorded = j.value("frame_sets_not_recorded", std::int64_t{0});
+    h.record_backlog_mib = j.value("record_backlog_mib", 0.0);
     h.take_dir = j.at("take_dir").get<std::string>();
     return h;
   } catch (const nlohmann::json::exception& e) {
@@ -69,8 +74,14 @@ std::string FormatStudioHealth(const StudioHealth& h) {
       static_cast<long long>(h.incomplete_sets), h.latency_p50_ms, h.latency_p99_ms);
   out += line;
   if (!h.take_dir.empty()) {
-    out += "recording " + std::to_string(h.frame_sets_recorded) + " frame sets to " + h.take_dir +
-           "\n";
+    std::snprintf(line, sizeof line, "%.0f MiB", h.record_backlog_mib);
+    out += "recording to " + h.take_dir + ": " + std::to_string(h.frame_sets_recorded) +
+           " frame sets written, " + line + " waiting";
+    if (h.frame_sets_not_recorded > 0) {
+      out +=
+          "; " + std::to_string(h.frame_sets_not_recorded) + " DROPPED (the disk does not keep up)";
+    }
+    out += "\n";
   }
   out += "camera  state      fps    sent    shed  damaged  underrun  missing  lost  device\n";
   for (const CameraStatus& c : h.cameras) {

@@ -37,7 +37,9 @@ struct StudioHealth {
   double latency_p50_ms = 0;  // assembly latency over the last sets
   double latency_p99_ms = 0;
   std::int64_t frame_sets_recorded = 0;
-  std::string take_dir;  // empty when not recording
+  std::int64_t frame_sets_not_recorded = 0;  // dropped: the disk did not keep up
+  double record_backlog_mib = 0;             // frame sets queued for the disk
+  std::string take_dir;                      // empty when not recording
 };
 
 nlohmann::json ToJson(const StudioHealth& health);

@@ -17,7 +17,11 @@ namespace ensemble::capture {
 
 namespace {
 constexpr auto kStartWait = std::chrono::seconds(2);
-constexpr std::size_t kMaxQueuedSets = 50;  // 2 s at 25 Hz
+std::size_t SetBytes(const sync::FrameSet& set) {
+  std::size_t bytes = 0;
+  for (const Frame& f : set.frames) bytes += f.image.size_bytes();
+  return bytes;
+}
 }  // namespace
 
 Status PipelineOptions::Validate() const {
@@ -32,6 +36,9 @@ Status PipelineOptions::Validate() const {
     return InvalidArgument("health endpoint '" + health_endpoint + "' is not a ZeroMQ endpoint");
   if (health_interval.count() < 10 || reopen_interval.count() < 10)
     return InvalidArgument("health and re-open intervals must be ≥ 10 ms");
+  if (record_buffer_mib < 16 || record_buffer_mib > (1 << 20))
+    return InvalidArgument("the record buffer must be 16 MiB to 1 TiB (it is " +
+                           std::to_string(record_buffer_mib) + " MiB)");
   return Status::Ok();
 }
 
@@ -78,11 +85,12 @@ struct CapturePipeline::Impl {
   std::mutex report_mutex;
   PipelineReport report;
   // The recorder thread appends the sets the assembler queues: disk writes never hold up
-  // assembly. A queue beyond kMaxQueuedSets (the disk cannot keep up) drops sets, counted.
+  // assembly. A queue over the record buffer (the disk cannot keep up) drops sets, counted.
   std::thread recorder_thread;
   std::mutex record_mutex;
   std::condition_variable record_ready;
   std::deque<sync::FrameSet> record_queue;
+  std::size_t record_queue_bytes = 0, record_queue_peak_bytes = 0;  // pixels queued
   bool stop_recorder = false;
   std::atomic<std::int64_t> sets_recorded{0}, sets_not_recorded{0};
   Status record_status;  // the recorder thread's
@@ -125,8 +133,9 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
                            options.calibration.cameras.empty() ? nullptr : &options.calibration));
     impl.report.take_dir = options.record_dir;
   }
-  impl.assembler =
-      std::make_unique<sync::FrameSetAssembler>(assembly, [&impl](sync::FrameSet&& set) {
+  impl.assembler = std::make_unique<sync::FrameSetAssembler>(
+      assembly, [&impl, record_buffer_bytes = std::size_t(options.record_buffer_mib)
+                                              << 20](sync::FrameSet&& set) {
         // From the reception of the set's last frame (by its camera thread) to the set's emission.
         // (The assembler's own arrival time, last_member_host_ns, would leave ZeroMQ out.)
         std::int64_t last_received = set.frames.empty() ? set.last_member_host_ns.ns()
@@ -140,11 +149,19 @@ Result<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
         if (!impl.writer) return;
         {
           std::lock_guard lock(impl.record_mutex);
-          if (impl.record_queue.size() >= kMaxQueuedSets) {
-            if (impl.sets_not_recorded++ == 0)
-              log::Get("capture")->error("the recorder does not keep up; frame sets are dropped");
+          const std::size_t bytes = SetBytes(set);
+          if (impl.record_queue_bytes + bytes > record_buffer_bytes) {
+            if (impl.sets_not_recorded++ == 0) {
+              log::Get("capture")->error(
+                  "the recorder does not keep up ({} MiB of frame sets not yet written); frame "
+                  "sets are dropped: record to a faster disk, or raise the record buffer",
+                  impl.record_queue_bytes >> 20);
+            }
             return;
           }
+          impl.record_queue_bytes += bytes;
+          impl.record_queue_peak_bytes =
+              std::max(impl.record_queue_peak_bytes, impl.record_queue_bytes);
           impl.record_queue.push_back(std::move(set));
         }
         impl.record_ready.notify_one();
@@ -296,6 +313,15 @@ bool CapturePipeline::PassesStart(std::size_t i, std::int64_t trigger) {
     // After every frame any camera has numbered so far: each one has the start still ahead.
     impl.start_trigger =
         *std::max_element(impl.latest_trigger_seen.begin(), impl.latest_trigger_seen.end()) + 1;
+    if (impl.cameras_numbering < cameras_.size()) {
+      log::Get("capture")->warn(
+          "the take starts at trigger {} without {} of the {} cameras: they numbered no frame "
+          "within {} s of the start",
+          impl.start_trigger.load(), cameras_.size() - impl.cameras_numbering, cameras_.size(),
+          std::chrono::duration<double>(kStartWait).count());
+    } else {
+      log::Get("capture")->debug("the take starts at trigger {}", impl.start_trigger.load());
+    }
   }
   return trigger >= impl.start_trigger.load();
 }
@@ -342,6 +368,11 @@ void CapturePipeline::UpdateHealth() {
     h.latency_p99_ms = latency[static_cast<std::size_t>(0.99 * (latency.size() - 1))];
   }
   h.frame_sets_recorded = impl.sets_recorded;
+  h.frame_sets_not_recorded = impl.sets_not_recorded;
+  {
+    std::lock_guard lock(impl.record_mutex);
+    h.record_backlog_mib = impl.record_queue_bytes / double(1 << 20);
+  }
   h.take_dir = impl.report.take_dir;
   impl.last_health = now;
   if (impl.publishing)
@@ -367,7 +398,15 @@ void CapturePipeline::RecorderLoop() {
       set = std::move(impl.record_queue.front());
       impl.record_queue.pop_front();
     }
-    if (!impl.record_status.ok()) continue;
+    // The set's pixels stay in the backlog until written.
+    const auto written = [&impl, bytes = SetBytes(set)] {
+      std::lock_guard lock(impl.record_mutex);
+      impl.record_queue_bytes -= bytes;
+    };
+    if (!impl.record_status.ok()) {
+      written();
+      continue;
+    }
     if (!impl.first_trigger) impl.first_trigger = set.meta.trigger_index.value();
     const FrameIndex index(set.meta.trigger_index.value() - *impl.first_trigger);
     for (const Frame& frame : set.frames) {
@@ -377,6 +416,7 @@ void CapturePipeline::RecorderLoop() {
         break;
       }
     }
+    written();
     ++impl.sets_recorded;
   }
 }
@@ -428,6 +468,7 @@ Result<PipelineReport> CapturePipeline::Stop() {
   }
   impl.report.frame_sets_recorded = impl.sets_recorded;
   impl.report.frame_sets_not_recorded = impl.sets_not_recorded;
+  impl.report.record_backlog_peak_mib = impl.record_queue_peak_bytes / double(1 << 20);
   impl.started = false;
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     impl.reports[i].health = cameras_[i]->health();

@@ -35,7 +35,11 @@ struct PipelineOptions {
   std::chrono::milliseconds health_interval{500};
   std::chrono::milliseconds reopen_interval{500};  // between attempts to re-open a gone camera
   std::string record_dir;                          // empty: assemble without recording
-  StudioCalibration calibration;                   // written with the take when it has cameras
+  // RAM for frame sets the recorder has yet to write: it rides out disk stalls (a writeback
+  // burst, another process's I/O) of record_buffer_mib / data rate, 8 s for 16 VGA cameras at
+  // 25 Hz. Sets past it are dropped and counted (frame_sets_not_recorded).
+  int record_buffer_mib = 1024;
+  StudioCalibration calibration;  // written with the take when it has cameras
 
   Status Validate() const;
 };
@@ -54,6 +58,7 @@ struct PipelineReport {
   sync::AssemblerStats assembly;
   std::int64_t frame_sets_recorded = 0;
   std::int64_t frame_sets_not_recorded = 0;  // dropped: the disk did not keep up
+  double record_backlog_peak_mib = 0;        // the most the recorder had yet to write
   std::vector<double> assembly_latency_ms;   // per set: emission − reception of its last frame
   std::string take_dir;
 };

@@ -33,28 +33,28 @@ double Seconds(const char* variable, double fallback) {
   return value != nullptr ? std::atof(value) : fallback;
 }
 
-// Where takes are recorded: these tests check the capture path, not the disk, whose buffered
-// writes ran at 120-210 MB/s on CI's machines, at or under the 123 MB/s of 16 VGA cameras at
-// 25 Hz (bench/capture/throughput_bench measures the recorder against the disk). So RAM
-// (/dev/shm) when it has room for the largest take here (3.7 GB), else the temporary directory.
-fs::path TakeRoot() {
-  std::error_code error;
-  const fs::space_info shm = fs::space("/dev/shm", error);
-  if (!error && shm.available >= (std::uintmax_t{6} << 30)) return "/dev/shm";
-  return fs::temp_directory_path();
-}
+// Takes are recorded to a RAM disk of the test's own: these tests check the capture path, not the
+// disk, whose buffered writes ran at 120-210 MB/s on CI's machines, at or under the 123 MB/s of
+// 16 VGA cameras at 25 Hz (bench/capture/throughput_bench measures the recorder against the
+// disk). The largest take here is 3.7 GB (30 s).
+constexpr std::int64_t kRamDiskBytes = std::int64_t{5} << 30;
 
 class AravisStudio : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!testing::IsRoot()) GTEST_SKIP() << "adding loopback addresses needs root";
-    dir_ = TakeRoot() / ("ensemble-aravis-" + std::to_string(::getpid()) + "-" +
-                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
+    ram_disk_ =
+        std::make_unique<testing::RamDisk>(fs::temp_directory_path().string(), kRamDiskBytes);
+    ASSERT_TRUE(ram_disk_->ok()) << "cannot mount a tmpfs at " << ram_disk_->path();
+    dir_ = fs::path(ram_disk_->path()) /
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
   }
   void TearDown() override {
-    // ENSEMBLE_KEEP_TAKES=1 keeps the recorded takes for a look.
-    if (!dir_.empty() && std::getenv("ENSEMBLE_KEEP_TAKES") == nullptr) fs::remove_all(dir_);
+    // ENSEMBLE_KEEP_TAKES=DIR copies the recorded take there for a look.
+    if (const char* keep = std::getenv("ENSEMBLE_KEEP_TAKES"); keep != nullptr && !dir_.empty()) {
+      std::error_code error;
+      fs::copy(dir_, fs::path(keep) / dir_.filename(), fs::copy_options::recursive, error);
+    }
   }
 
   // Loopback addresses 127.0.0.first.. for `count` cameras.
@@ -177,6 +177,7 @@ class AravisStudio : public ::testing::Test {
   // frames they sent that the take lacks.
   std::int64_t late_frames_of_fakes_ = 0;
   std::int64_t frames_lost_ = 0;
+  std::unique_ptr<testing::RamDisk> ram_disk_;  // holds dir_, gone with the fixture
   fs::path dir_;
   testing::ReceiveBufferLimit receive_buffer_{16 << 20};
   std::vector<std::unique_ptr<testing::LoopbackAddress>> addresses_;
@@ -207,9 +208,11 @@ void ExpectEverySetCompleteAndNothingLost(const PipelineReport& report, double f
   EXPECT_GE(report.frame_sets_recorded, static_cast<std::int64_t>(fps * (seconds - 1)));
   std::printf(
       "%lld frame sets complete, %zu incomplete where a fake produced no frame; %lld frames "
-      "dropped as not of their set (%lld sent 100 ms late)\n",
+      "dropped as not of their set (%lld sent 100 ms late); at most %.0f MiB waited for the "
+      "recorder\n",
       static_cast<long long>(report.assembly.complete_sets), skipped.size(),
-      static_cast<long long>(dropped), static_cast<long long>(late_frames_of_fakes));
+      static_cast<long long>(dropped), static_cast<long long>(late_frames_of_fakes),
+      report.record_backlog_peak_mib);
   for (const CameraReport& c : report.cameras) {
     EXPECT_EQ(c.frames_shed, 0) << ToString(c.id);
     EXPECT_EQ(c.health.frames_damaged, 0) << ToString(c.id);

@@ -2,6 +2,7 @@
 
 #include <arv.h>
 #include <signal.h>
+#include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -97,6 +98,20 @@ ReceiveBufferLimit::~ReceiveBufferLimit() {
   if (now != set_) return;
   std::ofstream("/proc/sys/net/core/rmem_max") << previous_;
   std::ofstream("/proc/sys/net/core/rmem_default") << previous_default_;
+}
+
+RamDisk::RamDisk(const std::string& parent, std::int64_t size_bytes) {
+  std::string pattern = parent + "/ensemble-ramdisk-XXXXXX";
+  if (::mkdtemp(pattern.data()) == nullptr) return;
+  path_ = pattern;
+  const std::string options = "size=" + std::to_string(size_bytes) + ",mode=0700";
+  mounted_ = ::mount("ensemble-ramdisk", path_.c_str(), "tmpfs", MS_NOSUID | MS_NODEV,
+                     options.c_str()) == 0;
+}
+
+RamDisk::~RamDisk() {
+  if (mounted_) ::umount2(path_.c_str(), MNT_DETACH);
+  if (!path_.empty()) ::rmdir(path_.c_str());
 }
 
 std::optional<PatternHeader> CheckPattern(const std::uint8_t* data, std::size_t size,

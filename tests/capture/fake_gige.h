@@ -42,6 +42,23 @@ class ReceiveBufferLimit {
   std::int64_t set_ = 0;
 };
 
+// A tmpfs of `size_bytes` mounted at a new directory under `parent` for the lifetime of the
+// object (unmounted and removed after): a disk in RAM, whatever room /dev/shm has. Needs root;
+// ok() says whether it worked.
+class RamDisk {
+ public:
+  RamDisk(const std::string& parent, std::int64_t size_bytes);
+  ~RamDisk();
+  RamDisk(const RamDisk&) = delete;
+  RamDisk& operator=(const RamDisk&) = delete;
+  bool ok() const { return mounted_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  bool mounted_ = false;
+};
+
 // The pixels a pattern fake camera sends: every frame starts with its own 64-bit counter, then
 // its slot of the wall clock in frame periods (when it was filled), then bytes that depend on the
 // camera's seed, the counter and the position. A frame's bytes can thus be checked without a copy.
