@@ -11,6 +11,8 @@ endif()
 
 option(ENSEMBLE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(ENSEMBLE_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(ENSEMBLE_BUILD_SLOW_TESTS
+       "Build and register the suites labelled slow (off: they are built only when asked for)" ON)
 option(ENSEMBLE_BUILD_BENCH "Build the benchmarks" ON)
 option(ENSEMBLE_BUILD_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
 

@@ -10,13 +10,19 @@ function(ensemble_target_defaults target)
 endfunction()
 
 # ensemble_test(NAME SOURCES files... LIBS libs... [LABELS labels...] [SERIAL])
-# Label `slow` keeps a test out of the sanitizer pass (scripts/test). SERIAL: its cases run
-# alone (a whole simulated studio loads both cores).
+# Label `slow` keeps a test out of the sanitizer pass (scripts/test): with
+# ENSEMBLE_BUILD_SLOW_TESTS off (the asan preset) such a suite is neither built nor registered,
+# unless its target is asked for by name. SERIAL: its cases run alone (a whole simulated studio
+# loads both cores).
 function(ensemble_test name)
   cmake_parse_arguments(ARG "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   ensemble_target_defaults(${name})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest GTest::gtest_main)
+  if("slow" IN_LIST ARG_LABELS AND NOT ENSEMBLE_BUILD_SLOW_TESTS)
+    set_target_properties(${name} PROPERTIES EXCLUDE_FROM_ALL TRUE)
+    return()
+  endif()
   if(ARG_SERIAL)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}"
                          RUN_SERIAL TRUE)
