@@ -180,13 +180,13 @@ class Scorer {
     return cost;
   }
 
-  // Eq. 13 as a mean over the points other than `skip_i` and `skip_j`.
+  // Eq. 13 as a mean over the points other than `skip_i` and `skip_j` (every `stride`-th).
   double Cost(const Plane& plane, int skip_i = -1, int skip_j = -1,
-              std::vector<double>* per_point = nullptr) const {
+              std::vector<double>* per_point = nullptr, int stride = 1) const {
     double sum = 0;
     int count = 0;
     if (per_point) per_point->assign(points_.size(), 0);
-    for (int k = 0; k < size(); ++k) {
+    for (int k = 0; k < size(); k += stride) {
       if (k == skip_i || k == skip_j) continue;
       const double cost = PointCost(k, plane);
       if (per_point) (*per_point)[k] = cost;
@@ -420,6 +420,11 @@ Status SymmetryPlaneOptions::Validate() const {
   if (!(shape_weight >= 0) || !(shape_scale_m > 0)) {
     return InvalidArgument("symmetry plane: shape_weight must be >= 0 and shape_scale_m positive");
   }
+  if (!(sweep_yaw_deg >= 0 && sweep_yaw_deg < 90) || !(sweep_yaw_step_deg >= 0) ||
+      !(sweep_offset_step_m >= 0)) {
+    return InvalidArgument(
+        "symmetry plane: sweep_yaw_deg must be in [0, 90), the sweep's other sizes >= 0");
+  }
   if (refine_candidates < 0 || refine_evaluations < 4 || !(refine_step_deg > 0) ||
       !(refine_step_m > 0)) {
     return InvalidArgument(
@@ -496,7 +501,41 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
       if (i != j) consider(std::min(i, j), std::max(i, j));
     }
   }
-  if (planes.empty()) {
+  const std::size_t pair_planes = planes.size();
+  // The sweep, scored on every third point; its best planes join the pairs'.
+  std::vector<Plane> sweep;
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d left = up.cross(forward);
+  if (options.sweep_yaw_step_deg > 0 && options.sweep_offset_step_m > 0 && left.norm() > 1e-6) {
+    const int yaw_steps = static_cast<int>(options.sweep_yaw_deg / options.sweep_yaw_step_deg);
+    const int offset_steps =
+        static_cast<int>(options.max_centre_offset_m / options.sweep_offset_step_m);
+    for (int y = -yaw_steps; y <= yaw_steps; ++y) {
+      const double yaw = y * options.sweep_yaw_step_deg * kDegToRad;
+      Plane plane;
+      plane.n = (std::cos(yaw) * left.normalized() + std::sin(yaw) * up.cross(left).normalized())
+                    .normalized();
+      if (std::abs(plane.n.dot(forward)) > max_forward) continue;
+      for (int o = -offset_steps; o <= offset_steps; ++o) {
+        plane.d = plane.n.dot(face.centre_in_world) + o * options.sweep_offset_step_m;
+        sweep.push_back(plane);
+      }
+    }
+  }
+  std::vector<double> sweep_costs(sweep.size());
+  ParallelFor(static_cast<int>(sweep.size()), 0, [&](int s) {
+    sweep_costs[s] = scorer.Cost(sweep[s], -1, -1, nullptr, /*stride=*/3);
+  });
+  std::vector<int> sweep_order(sweep.size());
+  for (std::size_t s = 0; s < sweep.size(); ++s) sweep_order[s] = static_cast<int>(s);
+  const std::size_t kept = std::min<std::size_t>(sweep.size(), 8);
+  std::partial_sort(sweep_order.begin(), sweep_order.begin() + kept, sweep_order.end(),
+                    [&](int a, int b) { return sweep_costs[a] < sweep_costs[b]; });
+  for (std::size_t s = 0; s < kept; ++s) {
+    planes.push_back(sweep[sweep_order[s]]);
+    plane_pairs.emplace_back(-1, -1);
+  }
+  if (pair_planes == 0) {
     return FailedPrecondition(
         "symmetry plane: no pair of the " + std::to_string(n) +
         " feature points makes an admissible plane (normal across the face, a face's width "
@@ -561,7 +600,7 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
   out.score = scorer.Cost(refined[best], -1, -1, &per_point);
   out.hypothesis_score = costs[order.front()];
   out.points = n;
-  out.hypotheses = static_cast<int>(planes.size());
+  out.hypotheses = static_cast<int>(pair_planes + sweep.size());
   out.inliers = static_cast<int>(std::count_if(per_point.begin(), per_point.end(), [&](double d) {
     return d < options.inlier_dissimilarity;
   }));

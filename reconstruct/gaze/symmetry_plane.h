@@ -5,6 +5,7 @@
 //   random pairs (p_i, p_j) of the feature points ──plane through their midpoint, normal along
 //   p_i − p_j; kept when the normal is roughly across the face, the pair a face's width apart, the
 //   plane near the face centre, and the pair's own textures alike──► hypothesis π_ij
+//   (and a sweep of planes about the face area's own, for faces the pairs miss)
 //   ──for every other p_k: an L×L grid on the surface's tangent plane at p_k and its mirror image
 //     across π_ij, each grid point coloured by its best-observing camera (the most frontal one
 //     that sees it, M_f as the shape proxy for visibility); d_pk = SAD of the two grids' grey
@@ -47,6 +48,16 @@ struct SymmetryPlaneOptions {
   double max_centre_offset_m = 0.04;
   // A pair whose own textures differ by more than this (d of the pair, as below) makes no plane.
   double max_pair_dissimilarity = 0.8;
+  // Besides the pairs' planes, a sweep: normals turned about world up by up to `sweep_yaw_deg`
+  // (in steps of `sweep_yaw_step_deg`) from up × the face direction, planes shifted by up to
+  // max_centre_offset_m (steps of `sweep_offset_step_m`) from the face area's centre;
+  // admissible ones only. Where a face is seen from one side its area leans that way (its
+  // direction up to 32° off, its centre 32 mm), and 600 random pairs held no near-mirror one:
+  // the plane found was 20-32° off on 5 of 11 frames of an actor while the truth plane scored far
+  // better (0.87 against 1.3). A step of 0 turns the sweep off.
+  double sweep_yaw_deg = 44;
+  double sweep_yaw_step_deg = 2;
+  double sweep_offset_step_m = 0.002;
   // The texture grids: L × L points `grid_spacing_m` apart (about one pixel at the ring's 3 m).
   int grid_size = 7;
   double grid_spacing_m = 0.0025;

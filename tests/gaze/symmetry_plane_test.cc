@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "simulators/scenario.h"
 #include "tests/gaze/sim_views.h"
 
 namespace ensemble::gaze {
@@ -137,6 +138,38 @@ TEST(SymmetryPlane, NormalWithinTwoDegreesOfTheTruthOverHeadPoses) {
       RunCases(Poses().size(), SymmetryPlaneOptions(), "texture and shape (the defaults)");
   EXPECT_LE(errors.median, 2.0);
   EXPECT_LE(errors.max, 3.0);
+}
+
+TEST(SymmetryPlane, FindsThePlaneOfAFaceSeenFromOneSide) {
+  // Handshake frame 0: actor A faces B, and the cameras see A's face from one side, so its face
+  // area leans that way (direction 32° off the head's, centre 32 mm off the head's plane). The
+  // 600 random pairs alone found a plane 31.9° off (score 1.34 against the truth plane's 0.87);
+  // the sweep finds it: measured 0.0°.
+  const sim::Scenario* scenario = sim::FindScenario("handshake");
+  ASSERT_NE(scenario, nullptr);
+  sim::TakePlan plan;
+  plan.actors = {0, 1};
+  plan.frame_count = scenario->frame_count;
+  const RenderedScene scene =
+      testing::RenderActors(sim::SampleScene(*scenario, plan, 0).actors, AllCameras(), 0);
+  const sim::PosedActor& actor = scene.actors.front();
+  FaceAreaFinder finder = FaceAreaFinder::Create(FaceAreaOptions()).value();
+  const FaceAreaResult faces = finder.Find(scene.mesh, scene.views).value();
+  const FaceArea* face = nullptr;
+  for (const FaceArea& f : faces.faces) {
+    if ((f.centre_in_world - actor.head_centre_in_world).norm() < 0.15) face = &f;
+  }
+  ASSERT_NE(face, nullptr) << "no face area on actor A";
+  const auto points =
+      TriangulateFacePoints(scene.mesh, *face, scene.views, FacePointOptions()).value();
+  const auto plane =
+      EstimateSymmetryPlane(scene.mesh, *face, scene.views, points, SymmetryPlaneOptions());
+  ASSERT_TRUE(plane.ok()) << plane.status().ToString();
+  std::printf("face direction %.1f° off the head's; plane %.2f° off, %d hypotheses\n",
+              AngleDeg(face->direction_in_world, actor.head_forward_in_world),
+              PlaneAngleDeg(plane->normal_in_world, actor.head_left_in_world), plane->hypotheses);
+  EXPECT_LE(PlaneAngleDeg(plane->normal_in_world, actor.head_left_in_world), 2.0);
+  EXPECT_LE(std::abs(plane->SignedDistance(actor.head_centre_in_world)), 0.003);
 }
 
 TEST(SymmetryPlane, TextureAloneFindsThePhotographsOwnSymmetry) {
