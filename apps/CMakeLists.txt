@@ -18,6 +18,7 @@ add_executable(ensemble
   cmd_demo.cc
   cmd_edit.cc
   cmd_gaze.cc
+  gaze_common.cc
   cmd_reconstruct.cc
   cmd_reconstruct_worker.cc
   cmd_sim.cc

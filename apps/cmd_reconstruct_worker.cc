@@ -1,10 +1,10 @@
 // `ensemble reconstruct worker [--connect ENDPOINT] [--name NAME] [--threads N] [--job KIND]`:
-// a live reconstruction worker. It connects to a dispatcher (reconstruct/dispatch.h), asks for
-// frame sets, reconstructs each and sends the result back; it keeps retrying while no
-// dispatcher answers. Start as many as the hosts allow: they share the load, and a frame set held
-// by one that dies goes to another. Ctrl-C or SIGTERM: it takes no more work, finishes (or, after
-// --drain-timeout, hands back) the frame set it holds, and exits 0; a second Ctrl-C kills it
-// (what it held is re-dispatched all the same).
+// a live reconstruction (or gaze: --job gaze) worker. It connects to a dispatcher
+// (reconstruct/dispatch.h), asks for frame sets, reconstructs each and sends the result back; it
+// keeps retrying while no dispatcher answers. Start as many as the hosts allow: they share the
+// load, and a frame set held by one that dies goes to another. Ctrl-C or SIGTERM: it takes no more
+// work, finishes (or, after --drain-timeout, hands back) the frame set it holds, and exits 0; a
+// second Ctrl-C kills it (what it held is re-dispatched all the same).
 #include <pthread.h>
 #include <signal.h>
 
@@ -14,6 +14,7 @@
 #include <memory>
 
 #include "apps/commands.h"
+#include "apps/gaze_common.h"
 #include "reconstruct/dispatch.h"
 #include "reconstruct/pipeline.h"
 
@@ -34,18 +35,53 @@ struct WorkerFlags {
   std::string color_path;
   double voxel_m = 0.005;
   std::string volume;
+  LiveGazeCalibrationFlags gaze;
 };
 
-// The job function the worker runs. "reconstruct" is the reconstruction pipeline; "checksum"
-// is a test job (CRC-32C of the frames, no reconstruction) for checking a deployment.
+// The job function the worker runs. "reconstruct" is the reconstruction pipeline; "gaze" the
+// pipeline's mesh and the frames' gaze (apps/gaze_common.h); "checksum" is a test job (CRC-32C
+// of the frames, no reconstruction) for checking a deployment. `description`: what it runs,
+// for the startup line.
 Result<reconstruct::JobFunction> MakeJobFunction(const WorkerFlags& flags,
-                                                 const reconstruct::WorkerConfig& config) {
+                                                 const reconstruct::WorkerConfig& config,
+                                                 std::string* description) {
   ENSEMBLE_RETURN_IF_ERROR(config.Validate());
+  *description = flags.job + " job";
   if (flags.job == "checksum") return reconstruct::MakeChecksumJobFunction();
   if (flags.calib_path.empty() || flags.background_take.empty()) {
+    return InvalidArgument("the " + flags.job +
+                           " job needs --calib (the studio calibration) and --background (a "
+                           "take of the empty studio)");
+  }
+  if (flags.job != "gaze" && (!flags.gaze.take_dir.empty() || !flags.gaze.recon_dir.empty())) {
+    return InvalidArgument("--gaze-calibration and --gaze-calibration-recon are for --job gaze");
+  }
+  if (flags.gaze.take_dir.empty() && !flags.gaze.recon_dir.empty()) {
     return InvalidArgument(
-        "the reconstruct job needs --calib (the studio calibration) and --background (a take of "
-        "the empty studio)");
+        "--gaze-calibration-recon needs --gaze-calibration (the take whose meshes it holds)");
+  }
+  // The gaze calibration first: it fails on the user's input, and the backgrounds take longer.
+  std::shared_ptr<const LiveGazeCalibration> gaze_calibration;
+  const gaze::GazeEstimatorOptions gaze_options;
+  if (flags.job == "gaze") {
+    ENSEMBLE_ASSIGN_OR_RETURN(LiveGazeCalibration c,
+                              MakeLiveGazeCalibration(flags.gaze, gaze_options));
+    if (c.calibrated()) {
+      std::string names;
+      int calibrated_eyeballs = 0;
+      for (const std::string& actor : c.actors) {
+        names += (names.empty() ? "" : ", ") + actor;
+        if (c.eyeballs.at(actor).calibrated) ++calibrated_eyeballs;
+      }
+      *description += " calibrated from " + c.source + ": actors " + names + " recognised by " +
+                      "their reference faces, " + std::to_string(calibrated_eyeballs) + " of " +
+                      std::to_string(c.actors.size()) + " with calibrated eyeballs";
+    } else {
+      *description +=
+          " UNCALIBRATED (no --gaze-calibration): faces named face0, face1, ... by size, the "
+          "typical eyeball, no eye-anchor registration";
+    }
+    gaze_calibration = std::make_shared<const LiveGazeCalibration>(std::move(c));
   }
   reconstruct::ReconstructOptions options;
   ENSEMBLE_ASSIGN_OR_RETURN(options.hull.grid,
@@ -64,8 +100,12 @@ Result<reconstruct::JobFunction> MakeJobFunction(const WorkerFlags& flags,
       reconstruct::FrameSetReconstructor reconstructor,
       reconstruct::FrameSetReconstructor::Create(std::move(calibration), std::move(backgrounds),
                                                  options, std::move(colors)));
-  return reconstruct::MakeReconstructionJobFunction(
-      std::make_shared<const reconstruct::FrameSetReconstructor>(std::move(reconstructor)));
+  auto shared =
+      std::make_shared<const reconstruct::FrameSetReconstructor>(std::move(reconstructor));
+  if (flags.job == "gaze") {
+    return MakeGazeJobFunction(std::move(shared), std::move(gaze_calibration), gaze_options);
+  }
+  return reconstruct::MakeReconstructionJobFunction(std::move(shared));
 }
 
 int RunWorker(const WorkerFlags& flags) {
@@ -84,7 +124,8 @@ int RunWorker(const WorkerFlags& flags) {
   reconstruct::WorkerConfig config;
   config.name = flags.name;
   config.threads = flags.threads;
-  auto job = MakeJobFunction(flags, config);
+  std::string description;
+  auto job = MakeJobFunction(flags, config, &description);
   if (!job.ok()) {
     std::cerr << "ensemble reconstruct worker: " << job.status().message() << "\n";
     return job.status().code() == StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
@@ -102,7 +143,7 @@ int RunWorker(const WorkerFlags& flags) {
     std::cerr << "ensemble reconstruct worker: " << worker.status().message() << "\n";
     return kExitFailure;
   }
-  std::cerr << "reconstruct worker " << (*worker)->display_name() << " (" << flags.job << " job, "
+  std::cerr << "reconstruct worker " << (*worker)->display_name() << " (" << description << ", "
             << flags.threads << " thread(s)) for the dispatcher at " << flags.connect
             << "; Ctrl-C stops\n";
   int received = 0;
@@ -131,7 +172,9 @@ int RunWorker(const WorkerFlags& flags) {
 void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run) {
   auto flags = std::make_shared<WorkerFlags>();
   CLI::App* worker = reconstruct.add_subcommand(
-      "worker", "Run a live reconstruction worker: take frame sets from a dispatcher, send meshes");
+      "worker",
+      "Run a live reconstruction worker: take frame sets from a dispatcher, send meshes (or, "
+      "with --job gaze, each frame's actors' gaze)");
   worker
       ->add_option("--connect", flags->connect,
                    "The dispatcher's endpoint (tcp://host:port, ipc://)")
@@ -148,9 +191,11 @@ void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run) {
       ->capture_default_str();
   worker
       ->add_option("--job", flags->job,
-                   "What to run: reconstruct (the pipeline), or checksum (a test job: frame "
-                   "checksums, no meshes)")
-      ->check(CLI::IsMember({"reconstruct", "checksum"}))
+                   "What to run: reconstruct (the pipeline), gaze (the pipeline's mesh, then "
+                   "every face's 3D gaze as `ensemble gaze` finds it; result kind gaze/json: "
+                   "{trigger_index, calibrated, actors: [the per-actor objects of gaze.json's "
+                   "frames]}), or checksum (a test job: frame checksums, no meshes)")
+      ->check(CLI::IsMember({"reconstruct", "gaze", "checksum"}))
       ->capture_default_str();
   worker
       ->add_option("--drain-timeout", flags->drain_timeout_s,
@@ -163,11 +208,14 @@ void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run) {
                    "Seconds without a word from the dispatcher before reconnecting")
       ->check(CLI::Range(0.05, 3600.0))
       ->capture_default_str();
-  worker->add_option("--calib", flags->calib_path, "Studio calibration (the reconstruct job)")
+  worker
+      ->add_option("--calib", flags->calib_path,
+                   "Studio calibration (the reconstruct and gaze jobs)")
       ->check(CLI::ExistingFile);
   worker
       ->add_option("--background", flags->background_take,
-                   "A take of the empty studio, for the background models (the reconstruct job)")
+                   "A take of the empty studio, for the background models (the reconstruct and "
+                   "gaze jobs)")
       ->check(CLI::ExistingDirectory);
   worker->add_option("--color", flags->color_path, "Colour correction from `ensemble calib color`")
       ->check(CLI::ExistingFile);
@@ -175,6 +223,27 @@ void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run) {
   worker->add_option("--volume", flags->volume,
                      "The volume carved: xmin,ymin,zmin,xmax,ymax,zmax in metres (default: "
                      "-1,-1,0,1,1,2)");
+  worker
+      ->add_option("--gaze-calibration", flags->gaze.take_dir,
+                   "The gaze job: a recorded take of the actors who will be live, looking "
+                   "straight ahead in its --gaze-straight-ahead frames (with its "
+                   "calibration.yaml). At start-up each actor's reference face and eyeballs are "
+                   "calibrated from it as `ensemble gaze` does; live, each face is the actor "
+                   "whose reference face registers best on it. Without it: faces are named "
+                   "face0, face1, ... by size, with the typical eyeball and no registration "
+                   "(gazes are rougher)")
+      ->check(CLI::ExistingDirectory);
+  worker
+      ->add_option("--gaze-calibration-recon", flags->gaze.recon_dir,
+                   "The --gaze-calibration take's meshes: the output of `ensemble reconstruct` "
+                   "(its meshes/FFFFF.ply); default: the simulator's truth meshes "
+                   "TAKE/truth/meshes/ACTOR/FFFFF.ply")
+      ->check(CLI::ExistingDirectory);
+  worker
+      ->add_option("--gaze-straight-ahead", flags->gaze.straight_ahead,
+                   "FIRST-LAST: the --gaze-calibration take's frames in which every actor looks "
+                   "straight ahead (the simulator's scenarios do for 0.8 s)")
+      ->capture_default_str();
   worker->callback([run, flags] { *run = [flags] { return RunWorker(*flags); }; });
 }
 

@@ -297,6 +297,7 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
     observation->eyes[side].back_project = back_project;
   }
   observation->anchor_shift_px = shift;
+  observation->anchor_correlation = correlation;
   observation->failure = irises == 2 ? "" : "eyes: no iris near the reference's after registration";
   return Status::Ok();
 }

@@ -99,6 +99,7 @@ struct FaceObservation {
   // The eyes by side: [0] the actor's left, [1] the right; their back-projections read `frontal`.
   std::array<EyeObservation, 2> eyes;
   Eigen::Vector2d anchor_shift_px = Eigen::Vector2d::Zero();  // RegisterEyeAnchors' shift
+  double anchor_correlation = 0;  // RegisterEyeAnchors' ECC correlation; 0: not registered
   std::string failure;  // empty when both eyes were found; else the step that failed and why
 
   bool eyes_found() const { return failure.empty(); }
@@ -140,8 +141,8 @@ struct EyeAnchorOptions {
 // correlation refined by ECC) moves the reference's anchors, and each iris is looked for near
 // the reference's, moved likewise. The face frame's origin and pitch wander by millimetres
 // between frames; the skin around the eyes does not move against the eyeballs. On success the
-// observation's eyes are set (failure cleared when both irises are found); an error (the images
-// do not register) leaves them as they were.
+// observation's eyes, anchor_shift_px and anchor_correlation are set (failure cleared when both
+// irises are found); an error (the images do not register) leaves them as they were.
 Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
                           const EyeAnchorOptions& options = {});
 

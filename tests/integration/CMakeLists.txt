@@ -4,3 +4,6 @@ target_compile_definitions(cli_test PRIVATE ENSEMBLE_BIN="$<TARGET_FILE:ensemble
 ensemble_test(gaze_cli_test SOURCES gaze_cli_test.cc LIBS ensemble_core LABELS slow)
 add_dependencies(gaze_cli_test ensemble)
 target_compile_definitions(gaze_cli_test PRIVATE ENSEMBLE_BIN="$<TARGET_FILE:ensemble>")
+ensemble_test(gaze_worker_test SOURCES gaze_worker_test.cc LIBS ensemble_core ensemble_reconstruct LABELS slow)
+add_dependencies(gaze_worker_test ensemble)
+target_compile_definitions(gaze_worker_test PRIVATE ENSEMBLE_BIN="$<TARGET_FILE:ensemble>")
