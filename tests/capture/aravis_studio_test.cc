@@ -36,8 +36,16 @@ double Seconds(const char* variable, double fallback) {
 // Takes are recorded to a RAM disk of the test's own: these tests check the capture path, not the
 // disk, whose buffered writes ran at 120-210 MB/s on CI's machines, at or under the 123 MB/s of
 // 16 VGA cameras at 25 Hz (bench/capture/throughput_bench measures the recorder against the
-// disk). The largest take here is 3.7 GB (30 s).
+// disk). The largest take here is 3.7 GB (30 s). Where no tmpfs can be mounted (a container
+// without CAP_SYS_ADMIN), /dev/shm when it has the room, else the temporary directory.
 constexpr std::int64_t kRamDiskBytes = std::int64_t{5} << 30;
+
+fs::path FallbackTakeRoot() {
+  std::error_code error;
+  const fs::space_info shm = fs::space("/dev/shm", error);
+  if (!error && shm.available >= static_cast<std::uintmax_t>(kRamDiskBytes)) return "/dev/shm";
+  return fs::temp_directory_path();
+}
 
 class AravisStudio : public ::testing::Test {
  protected:
@@ -45,9 +53,14 @@ class AravisStudio : public ::testing::Test {
     if (!testing::IsRoot()) GTEST_SKIP() << "adding loopback addresses needs root";
     ram_disk_ =
         std::make_unique<testing::RamDisk>(fs::temp_directory_path().string(), kRamDiskBytes);
-    ASSERT_TRUE(ram_disk_->ok()) << "cannot mount a tmpfs at " << ram_disk_->path();
-    dir_ = fs::path(ram_disk_->path()) /
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    if (ram_disk_->ok()) {
+      dir_ = fs::path(ram_disk_->path()) / name;
+    } else {
+      dir_ = FallbackTakeRoot() / ("ensemble-aravis-" + std::to_string(::getpid()) + "-" + name);
+      std::printf("no tmpfs could be mounted: recording to %s\n", dir_.c_str());
+      fs::remove_all(dir_);
+    }
   }
   void TearDown() override {
     // ENSEMBLE_KEEP_TAKES=DIR copies the recorded take there for a look.
@@ -55,6 +68,7 @@ class AravisStudio : public ::testing::Test {
       std::error_code error;
       fs::copy(dir_, fs::path(keep) / dir_.filename(), fs::copy_options::recursive, error);
     }
+    if (ram_disk_ && !ram_disk_->ok() && !dir_.empty()) fs::remove_all(dir_);
   }
 
   // Loopback addresses 127.0.0.first.. for `count` cameras.
