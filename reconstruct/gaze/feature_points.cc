@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/parallel.h"
+#include "reconstruct/gaze/rasterize.h"
 
 namespace ensemble::gaze {
 namespace {
@@ -429,6 +430,37 @@ FaceSurface::FaceSurface(const TriangleMesh& mesh, const FaceArea& face) {
     }
     triangles_.push_back(t);
   }
+}
+
+cv::Mat FaceSurface::DistanceImage(const Camera& camera, const cv::Rect& roi) const {
+  cv::Mat distance(roi.size(), CV_32F, cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
+  const Eigen::Vector3d centre = camera.CentreInWorld();
+  for (const Triangle& tri : triangles_) {
+    const Eigen::Vector3d* corners[3] = {&tri.a, &tri.b, &tri.c};
+    Eigen::Vector2d pixel[3];
+    double inv_z[3];
+    bool in_front = true;
+    for (int k = 0; k < 3 && in_front; ++k) {
+      const double z = (camera.cam_from_world * *corners[k]).z();
+      const auto p = camera.PixelFromWorld(*corners[k]);
+      in_front = z > 0 && p.has_value();
+      if (!in_front) break;
+      pixel[k] = *p - Eigen::Vector2d(roi.x, roi.y);
+      inv_z[k] = 1 / z;
+    }
+    if (!in_front) continue;
+    RasterizeTriangle(pixel[0], pixel[1], pixel[2], 0, 0, roi.width, roi.height,
+                      [&](int x, int y, double w0, double w1, double w2) {
+                        // Perspective-correct weights: screen-space ones are affine in 1/z.
+                        const double p0 = w0 * inv_z[0], p1 = w1 * inv_z[1], p2 = w2 * inv_z[2];
+                        const double sum = p0 + p1 + p2;
+                        const Eigen::Vector3d hit = (p0 * tri.a + p1 * tri.b + p2 * tri.c) / sum;
+                        const float t = static_cast<float>((hit - centre).norm());
+                        float& d = distance.at<float>(y, x);
+                        if (!(d <= t)) d = t;
+                      });
+  }
+  return distance;
 }
 
 std::optional<FaceSurface::Hit> FaceSurface::Intersect(const Ray3d& ray) const {

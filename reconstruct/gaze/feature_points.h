@@ -98,6 +98,11 @@ class FaceSurface {
   };
   std::optional<Hit> Intersect(const Ray3d& ray) const;
 
+  // Intersect's t for every pixel centre of `roi` in `camera`'s image at once (CV_32F, NaN where
+  // the ray misses): the triangles z-buffered, which costs pixels + triangles where a ray per
+  // pixel costs pixels × triangles (4 s a face on a reconstructed hull's thousands of triangles).
+  cv::Mat DistanceImage(const Camera& camera, const cv::Rect& roi) const;
+
   // The distance from `p_in_world` to the nearest triangle, and that triangle's normal.
   double Distance(const Eigen::Vector3d& p_in_world, Eigen::Vector3d* normal = nullptr) const;
 

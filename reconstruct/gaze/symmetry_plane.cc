@@ -108,17 +108,7 @@ class Scorer {
     }
     ParallelFor(static_cast<int>(views_.size()), 0, [&](int i) {
       DepthView& dv = views_[i];
-      dv.depth =
-          cv::Mat(dv.roi.size(), CV_32F, cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
-      for (int y = 0; y < dv.roi.height; ++y) {
-        for (int x = 0; x < dv.roi.width; ++x) {
-          const auto ray =
-              dv.camera->WorldRayFromPixel(Eigen::Vector2d(x + dv.roi.x, y + dv.roi.y));
-          if (!ray.ok()) continue;
-          const auto hit = surface.Intersect(*ray);
-          if (hit) dv.depth.at<float>(y, x) = static_cast<float>(hit->t);
-        }
-      }
+      dv.depth = surface.DistanceImage(*dv.camera, dv.roi);
     });
     // Each point's normal (interpolated, from the ray of the view it was found in) and grid.
     const int l = options.grid_size;
