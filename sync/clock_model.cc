@@ -13,6 +13,9 @@ Status ClockModelOptions::Validate() const {
   if (!(envelope_quantile > 0 && envelope_quantile <= 1)) {
     return InvalidArgument("clock model: envelope_quantile must be in (0, 1]");
   }
+  if (!(max_drift_ppm > 0 && max_drift_ppm < 1e5)) {
+    return InvalidArgument("clock model: max_drift_ppm must be in (0, 100000)");
+  }
   return Status::Ok();
 }
 
@@ -50,6 +53,8 @@ void ClockModel::Refit() {
     }
     const double denom = sw * sxx - sx * sx;
     rate_ = std::abs(denom) > 1e-9 * sw * sxx ? (sw * sxy - sx * sy) / denom : 1.0;
+    const double max_drift = options_.max_drift_ppm * 1e-6;
+    rate_ = std::clamp(rate_, 1.0 - max_drift, 1.0 + max_drift);
     intercept_ns_ = (sy - rate_ * sx) / sw;
     for (std::size_t i = 0; i < n; ++i) residual[i] = y[i] - (intercept_ns_ + rate_ * x[i]);
     // Keep the lowest-latency quantile for the next pass.

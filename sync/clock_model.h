@@ -3,8 +3,9 @@
 //
 // Reception adds a latency that is never negative and sometimes large (a busy host, a resent
 // packet), so the model follows the lower envelope of (device, host) pairs: a least-squares line,
-// refitted through the samples whose latency is within the lowest quantile. Its value is the
-// host time at which the frame would arrive with the smallest latency seen.
+// refitted through the samples whose latency is within the lowest quantile, its slope bounded by
+// what clocks can drift. Its value is the host time at which the frame would arrive with the
+// smallest latency seen.
 #pragma once
 
 #include <cstdint>
@@ -19,6 +20,10 @@ struct ClockModelOptions {
   int window = 500;                 // samples kept (20 s at 25 Hz)
   double envelope_quantile = 0.25;  // the fraction of lowest-latency samples the line follows
   int min_samples = 8;
+  // The most a device clock's rate can differ from the host's: crystals keep ±100 ppm, and NTP
+  // slews the host clock by at most 500 ppm. A steeper line through a few samples is latency
+  // jitter (fitted through 8 warm-up frames it once claimed -10 %, and put exposures 29 ms off).
+  double max_drift_ppm = 1000;
 
   Status Validate() const;
 };

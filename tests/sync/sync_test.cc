@@ -83,6 +83,32 @@ TEST(ClockModel, FollowsTheLatencyFloorDespiteJitterAndSpikes) {
   }
 }
 
+// A camera's first 16 frames in a loaded 16-camera take (device ms, then reception latency ms):
+// the two lowest-latency ones of the first 8 fit a line 10 % steep. No clock drifts so: the model
+// keeps the latency floor within a few milliseconds from its first estimate on, as numbering
+// frames (half a period, 20 ms) and assembling sets need.
+TEST(ClockModel, WarmUpJitterIsNotTakenForDrift) {
+  const double samples_ms[][2] = {{0, 19.47},  {4, 16.47},  {42, 7.44},  {83, 3.24},
+                                  {122, 7.02}, {162, 6.09}, {204, 6.41}, {243, 6.33},
+                                  {284, 1.54}, {322, 2.74}, {362, 3.43}, {403, 2.52},
+                                  {442, 2.94}, {484, 1.21}, {523, 2.10}, {564, 1.26}};
+  const std::int64_t device0 = 987'654'321'000;
+  const std::int64_t host0 = 1'765'000'000'000'000'000;
+  ClockModel model;
+  for (const auto& [device_ms, latency_ms] : samples_ms) {
+    const std::int64_t device = device0 + std::llround(device_ms * 1e6);
+    if (model.ready()) {
+      const double latency_estimate_ms =
+          (model.HostFromDevice(DeviceNs(device)).ns() - host0 - (device - device0)) / 1e6;
+      EXPECT_GE(latency_estimate_ms, 1.0) << "at " << device_ms << " ms";
+      EXPECT_LE(latency_estimate_ms, 5.0) << "at " << device_ms << " ms";
+      EXPECT_LE(std::abs(model.drift_ppm()), 1000.0 + 1e-6);
+    }
+    model.Add(DeviceNs(device),
+              HostNs(host0 + (device - device0) + std::llround(latency_ms * 1e6)));
+  }
+}
+
 Frame MakeFrame(CameraId camera, std::int64_t trigger, std::int64_t host_ns,
                 FrameStatus status = FrameStatus::kOk) {
   Frame f;
