@@ -8,8 +8,10 @@
 #include "apps/commands.h"
 #include "apps/version.h"
 #include "core/log.h"
+#include "core/memory.h"
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();
   using namespace ensemble;
   log::InitFromEnvironment();
 

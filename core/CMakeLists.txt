@@ -7,6 +7,7 @@ add_library(ensemble_core
   html.cc
   image.cc
   log.cc
+  memory.cc
   mesh.cc
   occupancy.cc
   parallel.cc

@@ -18,6 +18,7 @@
 #include "calib/observations.h"
 #include "calib/truth_comparison.h"
 #include "core/calibration_io.h"
+#include "core/memory.h"
 #include "simulators/studio_sim.h"
 
 namespace {
@@ -31,6 +32,7 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   using namespace ensemble;
   const std::string take = argc > 1 ? argv[1] : "/tmp/ensemble-calib-bench-take";
   const int repeats = argc > 2 ? std::max(1, std::atoi(argv[2])) : 5;

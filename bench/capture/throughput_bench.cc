@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "capture/pipeline.h"
+#include "core/memory.h"
 
 namespace ensemble {
 namespace {
@@ -278,5 +279,6 @@ int Main(int argc, char** argv) {
 }  // namespace ensemble
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   return ensemble::Main(argc, argv);
 }

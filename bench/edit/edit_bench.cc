@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "bench/bench_stats.h"
+#include "core/memory.h"
 #include "edit/editor.h"
 #include "tests/edit/sim_takes.h"
 
@@ -127,5 +128,6 @@ int Main(int argc, char** argv) {
 }  // namespace ensemble::edit
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   return ensemble::edit::Main(argc, argv);
 }

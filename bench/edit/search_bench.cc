@@ -15,6 +15,7 @@
 #include <cstring>
 #include <string>
 
+#include "core/memory.h"
 #include "edit/search.h"
 #include "tests/edit/sim_segments.h"
 
@@ -116,5 +117,6 @@ int Main(int argc, char** argv) {
 }  // namespace ensemble::edit
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   return ensemble::edit::Main(argc, argv);
 }

@@ -15,6 +15,7 @@
 #include <string>
 
 #include "bench/bench_stats.h"
+#include "core/memory.h"
 #include "simulators/scenario.h"
 #include "tests/gaze/sim_views.h"
 
@@ -114,5 +115,6 @@ int Main(int argc, char** argv) {
 }  // namespace ensemble::gaze
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   return ensemble::gaze::Main(argc, argv);
 }

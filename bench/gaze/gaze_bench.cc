@@ -27,6 +27,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "bench/bench_stats.h"
+#include "core/memory.h"
 #include "reconstruct/gaze/gaze_estimator.h"
 #include "simulators/scenario.h"
 #include "tests/gaze/sim_views.h"
@@ -254,5 +255,6 @@ int Main(int argc, char** argv) {
 }  // namespace ensemble::gaze
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   return ensemble::gaze::Main(argc, argv);
 }

@@ -3,11 +3,12 @@
 // the dense carving of the same silhouettes measured in the same run.
 //
 //   hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] [--only VOXEL_M CAMS THREADS]
-//              [--verify]
+//              [--verify] [--fresh-pages]
 //
 // Prints medians over frames × repeats (milliseconds per frame set) and the speed-up over dense.
 // --verify also carves every frame set of every configuration densely (not timed) and fails
-// unless both grids are identical.
+// unless both grids are identical. --fresh-pages leaves glibc's default of returning large freed
+// blocks to the kernel (the ensemble binary keeps them: core/memory.h), to measure what that costs.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -20,6 +21,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "bench/bench_stats.h"
+#include "core/memory.h"
 #include "reconstruct/mesh.h"
 #include "reconstruct/visual_hull.h"
 #include "simulators/renderer.h"
@@ -88,7 +90,8 @@ struct Timing {
   double occupied = 0;
   double cells = 0;
   double footprints = 0;
-  double mesh_ms = 0;  // MeshFromOccupancy of the hull (hierarchical runs only)
+  double mesh_ms = 0;           // MeshFromOccupancy of the hull (hierarchical runs only)
+  double hull_and_mesh_ms = 0;  // both, one after the other, per frame set
 };
 
 bool verify = false;
@@ -108,7 +111,7 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   options.threads = threads;
   const VisualHull hull = VisualHull::Create(cameras, options).value();
   std::vector<double> ms, cpu_ms, tables_ms, carve_ms, extract_ms, tests, occupied, cells,
-      footprints, mesh_ms;
+      footprints, mesh_ms, hull_and_mesh_ms;
   for (int r = 0; r < repeats; ++r) {
     for (const auto& set : sets) {
       std::vector<const SilhouetteMask*> masks;
@@ -133,6 +136,7 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
         mesh_ms.push_back(
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - mesh_start)
                 .count());
+        hull_and_mesh_ms.push_back(ms.back() + mesh_ms.back());
       }
       if (verify && !dense && r == 0 && hull.CarveDense(masks).value().occupied != grid.occupied) {
         std::fprintf(stderr, "MISMATCH: %.1f mm, %d cameras: the hull differs from the dense one\n",
@@ -154,6 +158,7 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   t.cells = Median(cells);
   t.footprints = Median(footprints);
   t.mesh_ms = Median(mesh_ms);
+  t.hull_and_mesh_ms = Median(hull_and_mesh_ms);
   return t;
 }
 
@@ -165,6 +170,7 @@ int main(int argc, char** argv) {
   bool dense = true;
   double only_voxel_m = 0;
   int only_cams = 0, only_threads = 0;
+  bool fresh_pages = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--cache" && i + 1 < argc) {
@@ -182,13 +188,16 @@ int main(int argc, char** argv) {
       dense = false;
     } else if (arg == "--verify") {
       verify = true;
+    } else if (arg == "--fresh-pages") {
+      fresh_pages = true;
     } else {
       std::fprintf(stderr,
                    "usage: hull_bench [--cache DIR] [--frames N] [--repeats N] [--no-dense] "
-                   "[--only VOXEL_M CAMS THREADS] [--verify]\n");
+                   "[--only VOXEL_M CAMS THREADS] [--verify] [--fresh-pages]\n");
       return 2;
     }
   }
+  if (!fresh_pages) RetainFreedMemory();
   const StudioCalibration rig = sim::MakeRingRig(sim::RingRigOptions()).value();
   std::vector<int> frames;
   for (int f = 0; f < frame_count; ++f) frames.push_back(100 + 50 * f);
@@ -196,9 +205,9 @@ int main(int argc, char** argv) {
 
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
-  std::printf("%8s %5s %7s %10s %10s %10s %10s %10s %11s %12s %10s %10s %10s\n", "voxel", "cams",
-              "threads", "hull ms", "cpu ms", "mesh ms", "tables ms", "cells", "footprints",
-              "voxel tests", "occupied", "carve ms", "extract ms");
+  std::printf("%8s %5s %7s %10s %10s %10s %12s %10s %10s %11s %12s %10s %10s %10s\n", "voxel",
+              "cams", "threads", "hull ms", "cpu ms", "mesh ms", "hull+mesh ms", "tables ms",
+              "cells", "footprints", "voxel tests", "occupied", "carve ms", "extract ms");
   for (double voxel_m : {0.02, 0.01, 0.005, 0.0025}) {
     for (int cams : {4, 8, 16}) {
       for (int threads : {1, 2}) {
@@ -208,10 +217,11 @@ int main(int argc, char** argv) {
         }
         const Timing t = Run(rig, sets, cams, voxel_m, threads, repeats, false);
         std::printf(
-            "%6.1fmm %5d %7d %10.2f %10.2f %10.2f %10.2f %10.0f %11.0f %12.0f %10.0f %10.2f "
-            "%10.2f\n",
-            voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.tables_ms, t.cells,
-            t.footprints, t.voxel_tests, t.occupied, t.carve_ms, t.extract_ms);
+            "%6.1fmm %5d %7d %10.2f %10.2f %10.2f %12.2f %10.2f %10.0f %11.0f %12.0f %10.0f "
+            "%10.2f %10.2f\n",
+            voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.hull_and_mesh_ms,
+            t.tables_ms, t.cells, t.footprints, t.voxel_tests, t.occupied, t.carve_ms,
+            t.extract_ms);
       }
     }
   }
@@ -219,9 +229,9 @@ int main(int argc, char** argv) {
     const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
     const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
     std::printf(
-        "\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms (+ mesh %.2f ms), dense %.1f "
-        "ms: %.1fx\n",
-        fast.ms, fast.mesh_ms, slow.ms, slow.ms / fast.ms);
+        "\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms (+ mesh %.2f ms: hull + mesh "
+        "%.2f ms), dense %.1f ms: %.1fx\n",
+        fast.ms, fast.mesh_ms, fast.hull_and_mesh_ms, slow.ms, slow.ms / fast.ms);
     std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
                 fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
   }

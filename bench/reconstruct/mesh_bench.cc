@@ -18,6 +18,7 @@
 
 #include "bench/bench_stats.h"
 #include "core/image.h"
+#include "core/memory.h"
 #include "reconstruct/mesh.h"
 #include "reconstruct/texture.h"
 #include "simulators/renderer.h"
@@ -39,6 +40,7 @@ double Min(const std::vector<double>& v) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   int repeats = 21, frame = 150;
   bool color = false;
   double only_voxel = 0;

@@ -21,6 +21,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "bench/bench_stats.h"
+#include "core/memory.h"
 #include "reconstruct/silhouette.h"
 #include "simulators/studio_sim.h"
 
@@ -117,6 +118,7 @@ Timing TimeExtraction(const std::vector<BackgroundModel>& models, const Frames& 
 }  // namespace
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   const int repeats = argc > 1 ? std::max(1, std::atoi(argv[1])) : 7;
   cv::setNumThreads(0);
   std::fprintf(stderr, "rendering %d cameras × (%d empty + 3 action frames), two backdrops\n",

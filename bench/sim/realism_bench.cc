@@ -6,9 +6,11 @@
 #include <cstdlib>
 #include <string>
 
+#include "core/memory.h"
 #include "simulators/realism_checks.h"
 
 int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   using namespace ensemble::sim;
   const std::string what = argc > 1 ? argv[1] : "faces";
   if (what == "faces") {
