@@ -7,8 +7,8 @@ namespace ensemble {
 // blocks up to 32 MiB come from the heap (not a fresh mmap each), and the heap is never trimmed.
 // Per-frame work allocates and frees the same large buffers 25 times a second; fresh pages cost a
 // fault each, and on a VM that reports free pages to its host (virtio-balloon) far more: meshing a
-// 5 mm hull took 85-100 ms with fresh pages and 16 ms without. The process's resident memory stays
-// at its peak. Call once, first thing in main(). No effect where the C library is not glibc.
+// 5 mm hull took 85-115 ms with fresh pages and 15-17 ms without. The process's resident memory
+// stays at its peak. Call once, first thing in main(). No effect where the C library is not glibc.
 void RetainFreedMemory();
 
 }  // namespace ensemble
