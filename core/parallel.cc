@@ -15,12 +15,19 @@ void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
     return;
   }
   std::atomic<int> next{0};
+  const auto work = [&] {
+    for (int i = next++; i < n; i = next++) fn(i);
+  };
   std::vector<std::thread> pool;
-  for (int k = 0; k < threads; ++k) {
-    pool.emplace_back([&] {
-      for (int i = next++; i < n; i = next++) fn(i);
-    });
-  }
+  for (int k = 1; k < threads; ++k) pool.emplace_back(work);
+  work();
+  for (auto& th : pool) th.join();
+}
+
+void RunTogether(int threads, const std::function<void(int)>& fn) {
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(fn, t);
+  if (threads > 0) fn(0);
   for (auto& th : pool) th.join();
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <barrier>
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -10,8 +11,11 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include <Eigen/Geometry>
+
+#include "core/parallel.h"
 
 namespace ensemble::reconstruct {
 namespace {
@@ -21,6 +25,20 @@ using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
+
+// Part t of `parts` about equal parts of [0, n).
+std::pair<std::size_t, std::size_t> PartOf(std::size_t n, int parts, int t) {
+  return {n * static_cast<std::size_t>(t) / parts, n * static_cast<std::size_t>(t + 1) / parts};
+}
+
+int ThreadCount(int threads) {
+  return threads > 0 ? threads
+                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// Less work than this per thread is done on one: a thread's start costs more.
+constexpr std::size_t kVoxelsPerPart = std::size_t{1} << 16;
+constexpr std::size_t kVerticesPerThread = std::size_t{1} << 14;
 
 // ---- The lattice-point table ------------------------------------------------------------------
 //
@@ -201,6 +219,367 @@ struct EdgeKey {
   bool operator<(const EdgeKey& other) const { return key < other.key; }
 };
 
+// The corners of a quad, counter-clockwise round +axis: c(du, dv) = p − du e_u − dv e_v.
+constexpr std::array<std::array<int, 2>, 4> kCorners = {{{1, 1}, {0, 1}, {0, 0}, {1, 0}}};
+
+// Neighbours, in six slots per vertex (a vertex of a voxel surface rarely has more; the rest go
+// to an overflow list), so that the smoothing runs without branches.
+constexpr int kSlots = 6;
+constexpr std::uint32_t kNoNeighbour = std::numeric_limits<std::uint32_t>::max();
+using Slots = std::array<std::uint32_t, kSlots>;
+constexpr Slots kEmptySlots = {kNoNeighbour, kNoNeighbour, kNoNeighbour,
+                               kNoNeighbour, kNoNeighbour, kNoNeighbour};
+
+// The surface as a sweep builds it. Vertices are in lattice coordinates relative to the box,
+// padded to four floats (the smoothing reads each neighbour with one vector load); each vertex's
+// anchor is the centre of the box it stays in, on the voxel surface. Each polygon adds, for each
+// of its directed rim edges a → b, b to a's neighbours; the polygon on the other side of the
+// edge adds a to b's.
+struct SurfaceParts {
+  std::vector<Eigen::Array4f> positions;
+  std::vector<Eigen::Array4f> anchors;
+  std::vector<Slots> slots;
+  std::vector<std::uint8_t> degree;
+  std::vector<std::array<std::uint32_t, 2>> overflow;  // (vertex, neighbour) past six
+  std::vector<std::array<std::uint32_t, 4>> quads;
+  std::vector<std::uint8_t> quad_labels;
+  std::vector<SpecialQuad> specials;
+  // The vertex arrays are grown in steps (their new entries already hold empty slots and no
+  // neighbours) and cut to `vertex_count` at the end.
+  std::size_t vertex_count = 0;
+  std::int64_t split_vertices = 0;
+
+  void MakeRoom(std::size_t more) {
+    if (vertex_count + more <= positions.size()) return;
+    const std::size_t size = std::max(2 * positions.size(), vertex_count + more);
+    positions.resize(size);
+    anchors.resize(size);
+    slots.resize(size, kEmptySlots);
+    degree.resize(size, 0);
+  }
+  void AddVertex(const Eigen::Array4f& at, const Eigen::Array4f& anchor) {
+    MakeRoom(1);
+    positions[vertex_count] = at;
+    anchors[vertex_count] = anchor;
+    ++vertex_count;
+  }
+  void AddNeighbour(std::uint32_t a, std::uint32_t b) {
+    std::uint8_t& d = degree[a];
+    if (d < kSlots) {
+      slots[a][d] = b;
+    } else {
+      ENSEMBLE_CHECK(d < 255, "meshing: a vertex with 255 neighbours");
+      overflow.push_back({a, b});
+    }
+    ++d;
+  }
+};
+
+// What every part of the sweep reads: the occupancy as runs, and its bounding box.
+struct SweepInput {
+  const std::vector<VoxelRun>& runs;
+  const std::vector<std::uint8_t>* labels;  // per occupied voxel, or null
+  const LatticeTable& table;
+  int i0, j0, k0;  // the box's first voxel
+  int nx, ny, nz;  // voxels in the box
+  std::size_t occupied;
+  bool smooth;  // vertices start at their faces' centres (else on the lattice point)
+};
+
+// The first run in voxel slice k or above (runs are sorted by slice).
+std::size_t FirstRunFrom(const std::vector<VoxelRun>& runs, int k) {
+  return static_cast<std::size_t>(
+      std::partition_point(runs.begin(), runs.end(), [k](const VoxelRun& r) { return r.k < k; }) -
+      runs.begin());
+}
+
+// A part of the sweep: lattice slices [z_begin, z_end) (relative to the box; the last is nz).
+struct SweptSlices {
+  SurfaceParts parts;
+  // With z_begin > 0, vertices 0 .. ghost_vertices − 1 are those of lattice slice z_begin − 1,
+  // which the part before emits: the quads of slice z_begin reach back to them.
+  std::size_t ghost_vertices = 0;
+  std::size_t last_slice_first_vertex = 0;  // the first vertex of slice z_end − 1
+};
+
+// The surface sweep: the occupancy is swept slice by slice (two slices of bit rows at a time),
+// visiting only lattice points on the voxel surface.
+SweptSlices SweepSlices(const SweepInput& in, int z_begin, int z_end) {
+  SweptSlices out;
+  SurfaceParts& parts = out.parts;
+  const int nx = in.nx, ny = in.ny, nz = in.nz;
+  const int lx = nx + 1, ly = ny + 1;  // lattice points per row, column
+  const bool with_labels = in.labels != nullptr;
+  // Voxel bit rows: voxel (x, y) of a slice (relative to the box) is bit x + 1 of row y + 1; the
+  // rows and bits outside the box are zero, and every row has a zero word past its end.
+  const int words = (nx + 2 + 63) / 64 + 1;
+  const int rows = ny + 2;
+  std::array<std::vector<std::uint64_t>, 2> bits = {
+      std::vector<std::uint64_t>(static_cast<std::size_t>(rows) * words, 0),
+      std::vector<std::uint64_t>(static_cast<std::size_t>(rows) * words, 0)};
+  std::array<int, 2> row_min = {rows, rows}, row_max = {-1, -1};  // rows holding voxels
+  std::array<std::vector<std::uint8_t>, 2> labels;
+  if (with_labels) {
+    for (auto& l : labels) l.resize(static_cast<std::size_t>(nx) * ny);
+  }
+  // Per lattice point of the current and previous lattice slices: its first vertex and its
+  // configuration (valid only at points on the surface).
+  std::array<std::vector<std::uint32_t>, 2> first_vertex = {
+      std::vector<std::uint32_t>(static_cast<std::size_t>(lx) * ly),
+      std::vector<std::uint32_t>(static_cast<std::size_t>(lx) * ly)};
+  std::array<std::vector<std::uint8_t>, 2> configs = {
+      std::vector<std::uint8_t>(static_cast<std::size_t>(lx) * ly),
+      std::vector<std::uint8_t>(static_cast<std::size_t>(lx) * ly)};
+  const auto voxels_before = [&](int k) {
+    const std::size_t run = FirstRunFrom(in.runs, k);
+    return run < in.runs.size() ? std::size_t{in.runs[run].first} : in.occupied;
+  };
+  // Room for this part and those after it, which are appended to it.
+  const std::size_t voxels = in.occupied - voxels_before(in.k0 + z_begin - 1);
+  parts.MakeRoom(voxels / 4 + 1024);
+  parts.quads.reserve(voxels / 4 + 1024);
+  if (with_labels) parts.quad_labels.reserve(parts.quads.capacity());
+
+  // A part after the first starts one slice early: its ghost slice.
+  const int z_start = z_begin > 0 ? z_begin - 1 : z_begin;
+  std::size_t run_cursor = FirstRunFrom(in.runs, in.k0 + z_start - 1);  // next run to load
+  // Loads voxel slice z (relative; may be −1 or nz: empty) into buffer z & 1.
+  const auto load_slice = [&](int z) {
+    const int b = z & 1;
+    std::vector<std::uint64_t>& slice = bits[b];
+    if (row_min[b] <= row_max[b]) {
+      std::fill(slice.begin() + static_cast<std::ptrdiff_t>(row_min[b]) * words,
+                slice.begin() + static_cast<std::ptrdiff_t>(row_max[b] + 1) * words, 0);
+    }
+    row_min[b] = rows;
+    row_max[b] = -1;
+    if (z < 0 || z >= nz) return;
+    while (run_cursor < in.runs.size() && in.runs[run_cursor].k == in.k0 + z) {
+      const VoxelRun& run = in.runs[run_cursor++];
+      const int x = run.i - in.i0, y = run.j - in.j0, row = y + 1;
+      SetBits(slice.data() + static_cast<std::size_t>(row) * words, x + 1, run.length);
+      row_min[b] = std::min(row_min[b], row);
+      row_max[b] = std::max(row_max[b], row);
+      if (with_labels) {
+        std::copy_n(in.labels->begin() + run.first, run.length,
+                    labels[b].begin() + static_cast<std::ptrdiff_t>(y) * nx + x);
+      }
+    }
+  };
+
+  // For the quad across axis a at the lattice point p, corner c (counter-clockwise round +a:
+  // c(1,1), c(0,1), c(0,0), c(1,0), where c(du, dv) = p − du e_u − dv e_v): how far back it is
+  // in the slice buffers (rows, columns), whether it is in the previous slice, and its slot.
+  struct CornerStep {
+    int dy, dx;
+    bool previous;
+    int slot;
+  };
+  static constexpr std::array<std::array<CornerStep, 4>, 3> kSteps = [] {
+    std::array<std::array<CornerStep, 4>, 3> steps{};
+    for (int a = 0; a < 3; ++a) {
+      for (int c = 0; c < 4; ++c) {
+        const int du = kCorners[c][0], dv = kCorners[c][1];
+        CornerStep& step = steps[a][c];
+        step.slot = a * 4 + du + 2 * dv;
+        if (a == 0) {  // u = y, v = z
+          step = {du, 0, dv != 0, step.slot};
+        } else if (a == 1) {  // u = z, v = x
+          step = {0, dv, du != 0, step.slot};
+        } else {  // u = x, v = y
+          step = {dv, du, false, step.slot};
+        }
+      }
+    }
+    return steps;
+  }();
+
+  const LatticeTable& table = in.table;
+  load_slice(z_start - 1);
+  for (int z = z_start; z < z_end; ++z) {
+    // Lattice slice z touches voxel slices z − 1 (lo) and z (hi).
+    load_slice(z);
+    const bool ghost = z < z_begin;
+    if (z == z_begin) out.ghost_vertices = parts.vertex_count;
+    if (z == z_end - 1) out.last_slice_first_vertex = parts.vertex_count;
+    const int lo = (z - 1) & 1, hi = z & 1;
+    const std::uint64_t* lo_bits = bits[lo].data();
+    const std::uint64_t* hi_bits = bits[hi].data();
+    const std::uint8_t* lo_labels = with_labels ? labels[lo].data() : nullptr;
+    const std::uint8_t* hi_labels = with_labels ? labels[hi].data() : nullptr;
+    std::array<std::uint32_t*, 2> first = {first_vertex[z & 1].data(),
+                                           first_vertex[(z - 1) & 1].data()};
+    std::array<std::uint8_t*, 2> config_of = {configs[z & 1].data(), configs[(z - 1) & 1].data()};
+    const int r_min = std::min(row_min[lo], row_min[hi]);
+    const int r_max = std::max(row_max[lo], row_max[hi]);
+    if (r_min <= r_max) {
+      // Lattice row y touches voxel rows y − 1 and y: bit rows y and y + 1.
+      const int y_begin = std::max(0, r_min - 1), y_end = std::min(ny, r_max);
+      for (int y = y_begin; y <= y_end; ++y) {
+        const std::uint64_t* r00 = lo_bits + static_cast<std::size_t>(y) * words;  // dy 0, dz 0
+        const std::uint64_t* r10 = r00 + words;                                    // dy 1, dz 0
+        const std::uint64_t* r01 = hi_bits + static_cast<std::size_t>(y) * words;  // dy 0, dz 1
+        const std::uint64_t* r11 = r01 + words;                                    // dy 1, dz 1
+        for (int w = 0; w + 1 < words; ++w) {
+          const std::uint64_t any = r00[w] | r10[w] | r01[w] | r11[w];
+          const std::uint64_t all = r00[w] & r10[w] & r01[w] & r11[w];
+          const std::uint64_t any_next = r00[w + 1] | r10[w + 1] | r01[w + 1] | r11[w + 1];
+          const std::uint64_t all_next = r00[w + 1] & r10[w + 1] & r01[w + 1] & r11[w + 1];
+          // Lattice point x touches voxel bits x and x + 1.
+          const std::uint64_t any2 = any | (any >> 1) | (any_next << 63);
+          const std::uint64_t all2 = all & ((all >> 1) | (all_next << 63));
+          std::uint64_t active = any2 & ~all2;
+          while (active != 0) {
+            const int x = w * 64 + std::countr_zero(active);
+            active &= active - 1;
+            const unsigned config = TwoBits(r00, x) | (TwoBits(r10, x) << 2) |
+                                    (TwoBits(r01, x) << 4) | (TwoBits(r11, x) << 6);
+            const std::size_t here = static_cast<std::size_t>(y) * lx + x;
+            parts.MakeRoom(8);  // at most eight cycles at a point (checked in BuildTable)
+            first[0][here] = static_cast<std::uint32_t>(parts.vertex_count);
+            config_of[0][here] = static_cast<std::uint8_t>(config);
+            const int fans = table.fan_count[config];
+            if (ghost) {  // numbered only: the part before places them
+              parts.vertex_count += fans;
+              continue;
+            }
+            parts.split_vertices += fans - 1;
+            // Written a float at a time: a vector built on the stack and reloaded whole stalls
+            // the store forwarding.
+            const float at[3] = {static_cast<float>(x), static_cast<float>(y),
+                                 static_cast<float>(z)};
+            for (int f = 0; f < fans; ++f) {
+              const float* offset = table.start_offset[config][f].data();
+              float* position = parts.positions[parts.vertex_count].data();
+              float* anchor = parts.anchors[parts.vertex_count].data();
+              for (int c = 0; c < 3; ++c) {
+                position[c] = in.smooth ? at[c] + offset[c] : at[c];
+                anchor[c] = at[c];
+              }
+              position[3] = anchor[3] = 0.0f;
+              ++parts.vertex_count;
+            }
+            // The quads whose largest corner is this point: between voxel 0 of the block and
+            // voxels 1, 2, 4.
+            const bool occupied0 = (config & 1u) != 0;
+            for (int a = 0; a < 3; ++a) {
+              if (occupied0 == (((config >> (1 << a)) & 1u) != 0)) continue;
+              // (Named values, not an array: an array on the stack, written a value at a time
+              // and copied whole, stalls the store forwarding.)
+              const auto corner = [&](int c, std::uint8_t* cfg) {
+                const CornerStep& step = kSteps[a][c];
+                const std::size_t at_index =
+                    here - static_cast<std::size_t>(step.dy) * lx - step.dx;
+                *cfg = config_of[step.previous][at_index];
+                return first[step.previous][at_index] + table.fan_of[*cfg][step.slot];
+              };
+              std::uint8_t config0, config1, config2, config3;
+              std::uint32_t id0 = corner(0, &config0), id1 = corner(1, &config1);
+              const std::uint32_t id2 = corner(2, &config2);
+              std::uint32_t id3 = corner(3, &config3);
+              const std::uint8_t corner_config[4] = {config0, config1, config2, config3};
+              std::uint8_t label = 0;
+              if (with_labels) {
+                // Voxel 0 of the block is (x − 1, y − 1, z − 1); voxel 1 << a is one step along a.
+                const std::ptrdiff_t v0 = static_cast<std::ptrdiff_t>(y - 1) * nx + (x - 1);
+                if (occupied0) {
+                  label = lo_labels[v0];
+                } else if (a == 0) {
+                  label = lo_labels[v0 + 1];
+                } else if (a == 1) {
+                  label = lo_labels[v0 + nx];
+                } else {
+                  label = hi_labels[v0];
+                }
+              }
+              // Edge 0: c(1,1) → c(0,1) (+u from c(1,1)); 1: c(0,1) → c(0,0) (+v from c(0,1));
+              // 2: c(0,0) → c(1,0) (+u from c(1,0)); 3: c(1,0) → c(1,1) (+v from c(1,1)).
+              const int u_bit = U(a) * 2 + 1, v_bit = V(a) * 2 + 1;
+              const unsigned diagonal =
+                  ((table.diagonal_dirs[corner_config[0]] >> u_bit) & 1u) |
+                  (((table.diagonal_dirs[corner_config[1]] >> v_bit) & 1u) << 1) |
+                  (((table.diagonal_dirs[corner_config[3]] >> u_bit) & 1u) << 2) |
+                  (((table.diagonal_dirs[corner_config[0]] >> v_bit) & 1u) << 3);
+              if (diagonal == 0) {
+                if (!occupied0) std::swap(id1, id3);  // reverse the orientation
+                parts.quads.push_back({id0, id1, id2, id3});
+                parts.AddNeighbour(id0, id1);
+                parts.AddNeighbour(id1, id2);
+                parts.AddNeighbour(id2, id3);
+                parts.AddNeighbour(id3, id0);
+                if (with_labels) parts.quad_labels.push_back(label);
+              } else {
+                SpecialQuad special;
+                special.corner = {id0, id1, id2, id3};
+                special.p = {x, y, z};
+                special.axis = static_cast<std::uint8_t>(a);
+                special.diagonal_edges = static_cast<std::uint8_t>(diagonal);
+                special.outward_positive = occupied0;
+                special.label = label;
+                parts.specials.push_back(special);
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+  ENSEMBLE_CHECK(run_cursor == FirstRunFrom(in.runs, in.k0 + z_end), "meshing slices ", z_begin,
+                 "..", z_end, " loaded up to run ", run_cursor, " of ", in.runs.size());
+  return out;
+}
+
+// Appends the part swept after `head` to it: the same vertices, neighbours (in the same order)
+// and polygons as one sweep over both.
+void AppendPart(SweptSlices& head, SweptSlices&& tail) {
+  SurfaceParts& h = head.parts;
+  SurfaceParts& t = tail.parts;
+  const std::size_t ghosts = tail.ghost_vertices;
+  const std::size_t shared_first = head.last_slice_first_vertex;
+  ENSEMBLE_CHECK(h.vertex_count - shared_first == ghosts, "meshing: the parts disagree on ",
+                 "the shared slice (", h.vertex_count - shared_first, " vs ", ghosts, " vertices)");
+  const std::size_t head_count = h.vertex_count;
+  const auto remap = [&](std::uint32_t id) -> std::uint32_t {
+    if (id == kNoNeighbour) return id;
+    return static_cast<std::uint32_t>(id < ghosts ? shared_first + id : head_count + id - ghosts);
+  };
+  const std::size_t added = t.vertex_count - ghosts;
+  h.MakeRoom(added);
+  for (std::size_t id = ghosts; id < t.vertex_count; ++id) {
+    const std::size_t to = head_count + id - ghosts;
+    h.positions[to] = t.positions[id];
+    h.anchors[to] = t.anchors[id];
+    for (int s = 0; s < kSlots; ++s) h.slots[to][s] = remap(t.slots[id][s]);
+    h.degree[to] = t.degree[id];
+  }
+  h.vertex_count += added;
+  // The shared slice's neighbours from the tail's quads come after those from the head's, as in
+  // one sweep: the slots first, then the overflow, which keeps its order per vertex.
+  for (std::size_t g = 0; g < ghosts; ++g) {
+    const int in_slots = std::min<int>(t.degree[g], kSlots);
+    for (int s = 0; s < in_slots; ++s) {
+      h.AddNeighbour(static_cast<std::uint32_t>(shared_first + g), remap(t.slots[g][s]));
+    }
+  }
+  for (const auto& [vertex, neighbour] : t.overflow) {
+    if (vertex < ghosts) {
+      h.AddNeighbour(remap(vertex), remap(neighbour));
+    } else {
+      h.overflow.push_back({remap(vertex), remap(neighbour)});
+    }
+  }
+  h.quads.reserve(h.quads.size() + t.quads.size());
+  for (const auto& q : t.quads)
+    h.quads.push_back({remap(q[0]), remap(q[1]), remap(q[2]), remap(q[3])});
+  h.quad_labels.insert(h.quad_labels.end(), t.quad_labels.begin(), t.quad_labels.end());
+  for (SpecialQuad q : t.specials) {
+    for (std::uint32_t& id : q.corner) id = remap(id);
+    h.specials.push_back(q);
+  }
+  h.split_vertices += t.split_vertices;
+  head.last_slice_first_vertex = remap(static_cast<std::uint32_t>(tail.last_slice_first_vertex));
+}
+
 }  // namespace
 
 Status MeshOptions::Validate() const {
@@ -211,6 +590,10 @@ Status MeshOptions::Validate() const {
   if (!(max_offset_voxels > 0.0 && max_offset_voxels <= 1.0)) {
     return InvalidArgument("mesh max_offset_voxels is " + std::to_string(max_offset_voxels) +
                            "; it must lie in (0, 1] (0.5 keeps vertices in their surface cell)");
+  }
+  if (threads < 0) {
+    return InvalidArgument("mesh threads is " + std::to_string(threads) +
+                           "; use 0 (one per core) or more");
   }
   return Status::Ok();
 }
@@ -291,259 +674,45 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
     }
   }
   const int nx = i1 - i0 + 1, ny = j1 - j0 + 1, nz = k1 - k0 + 1;  // voxels in the box
-  const int lx = nx + 1, ly = ny + 1;                              // lattice points per row, column
 
-  // Voxel bit rows: voxel (x, y) of a slice (relative to the box) is bit x + 1 of row y + 1; the
-  // rows and bits outside the box are zero, and every row has a zero word past its end.
-  const int words = (nx + 2 + 63) / 64 + 1;
-  const int rows = ny + 2;
-  std::array<std::vector<std::uint64_t>, 2> bits = {
-      std::vector<std::uint64_t>(static_cast<std::size_t>(rows) * words, 0),
-      std::vector<std::uint64_t>(static_cast<std::size_t>(rows) * words, 0)};
-  std::array<int, 2> row_min = {rows, rows}, row_max = {-1, -1};  // rows holding voxels
-  std::array<std::vector<std::uint8_t>, 2> labels;
-  if (with_labels) {
-    for (auto& l : labels) l.resize(static_cast<std::size_t>(nx) * ny);
-  }
-  // Per lattice point of the current and previous lattice slices: its first vertex and its
-  // configuration (valid only at points on the surface).
-  std::array<std::vector<std::uint32_t>, 2> first_vertex = {
-      std::vector<std::uint32_t>(static_cast<std::size_t>(lx) * ly),
-      std::vector<std::uint32_t>(static_cast<std::size_t>(lx) * ly)};
-  std::array<std::vector<std::uint8_t>, 2> configs = {
-      std::vector<std::uint8_t>(static_cast<std::size_t>(lx) * ly),
-      std::vector<std::uint8_t>(static_cast<std::size_t>(lx) * ly)};
-
-  const LatticeTable& table = TableFor(options.diagonal_contact);
-  // Vertices in lattice coordinates relative to the box, padded to four floats (the smoothing
-  // reads each neighbour with one vector load); each vertex's anchor is the centre of the box it
-  // stays in, on the voxel surface.
-  std::vector<Eigen::Array4f> positions;
-  std::vector<Eigen::Array4f> anchors;
-  // Neighbours, in six slots per vertex (a vertex of a voxel surface rarely has more; the rest go
-  // to an overflow list), so that the smoothing runs without branches. Each polygon adds, for
-  // each of its directed rim edges a → b, b to a's neighbours; the polygon on the other side of
-  // the edge adds a to b's.
-  constexpr int kSlots = 6;
-  constexpr std::uint32_t kNoNeighbour = std::numeric_limits<std::uint32_t>::max();
-  using Slots = std::array<std::uint32_t, kSlots>;
-  static constexpr Slots kEmptySlots = {kNoNeighbour, kNoNeighbour, kNoNeighbour,
-                                        kNoNeighbour, kNoNeighbour, kNoNeighbour};
-  std::vector<Slots> slots;
-  std::vector<std::uint8_t> degree;
-  std::vector<std::array<std::uint32_t, 2>> overflow;  // (vertex, neighbour) past six
-  std::vector<std::array<std::uint32_t, 4>> quads;
-  std::vector<std::uint8_t> quad_labels;
-  std::vector<SpecialQuad> specials;
-  // The vertex arrays are grown in steps (their new entries already hold empty slots and no
-  // neighbours) and cut to `vertex_count` at the end.
-  std::size_t vertex_count = 0;
-  const auto make_room = [&](std::size_t more) {
-    if (vertex_count + more <= positions.size()) return;
-    const std::size_t size = std::max(2 * positions.size(), vertex_count + more);
-    positions.resize(size);
-    anchors.resize(size);
-    slots.resize(size, kEmptySlots);
-    degree.resize(size, 0);
-  };
-  make_room(occupied.size() / 4 + 1024);
-  quads.reserve(occupied.size() / 4 + 1024);
-  if (with_labels) quad_labels.reserve(quads.capacity());
-  const auto add_vertex = [&](const Eigen::Array4f& at, const Eigen::Array4f& anchor) {
-    make_room(1);
-    positions[vertex_count] = at;
-    anchors[vertex_count] = anchor;
-    ++vertex_count;
-  };
-  const auto add_neighbour = [&](std::uint32_t a, std::uint32_t b) {
-    std::uint8_t& d = degree[a];
-    if (d < kSlots) {
-      slots[a][d] = b;
-    } else {
-      ENSEMBLE_CHECK(d < 255, "meshing: a vertex with 255 neighbours");
-      overflow.push_back({a, b});
-    }
-    ++d;
-  };
-
-  std::size_t run_cursor = 0;  // next run to load
-  // Loads voxel slice z (relative; may be −1 or nz: empty) into buffer z & 1.
-  const auto load_slice = [&](int z) {
-    const int b = z & 1;
-    std::vector<std::uint64_t>& slice = bits[b];
-    if (row_min[b] <= row_max[b]) {
-      std::fill(slice.begin() + static_cast<std::ptrdiff_t>(row_min[b]) * words,
-                slice.begin() + static_cast<std::ptrdiff_t>(row_max[b] + 1) * words, 0);
-    }
-    row_min[b] = rows;
-    row_max[b] = -1;
-    if (z < 0 || z >= nz) return;
-    while (run_cursor < runs.size() && runs[run_cursor].k == k0 + z) {
-      const VoxelRun& run = runs[run_cursor++];
-      const int x = run.i - i0, y = run.j - j0, row = y + 1;
-      SetBits(slice.data() + static_cast<std::size_t>(row) * words, x + 1, run.length);
-      row_min[b] = std::min(row_min[b], row);
-      row_max[b] = std::max(row_max[b], row);
-      if (with_labels) {
-        std::copy_n(occupancy.labels.begin() + run.first, run.length,
-                    labels[b].begin() + static_cast<std::ptrdiff_t>(y) * nx + x);
-      }
-    }
-  };
-
-  // For the quad across axis a at the lattice point p, corner c (counter-clockwise round +a:
-  // c(1,1), c(0,1), c(0,0), c(1,0), where c(du, dv) = p − du e_u − dv e_v): how far back it is
-  // in the slice buffers (rows, columns), whether it is in the previous slice, and its slot.
-  struct CornerStep {
-    int dy, dx;
-    bool previous;
-    int slot;
-  };
-  static constexpr std::array<std::array<int, 2>, 4> kCorners = {{{1, 1}, {0, 1}, {0, 0}, {1, 0}}};
-  static constexpr std::array<std::array<CornerStep, 4>, 3> kSteps = [] {
-    std::array<std::array<CornerStep, 4>, 3> steps{};
-    for (int a = 0; a < 3; ++a) {
-      for (int c = 0; c < 4; ++c) {
-        const int du = kCorners[c][0], dv = kCorners[c][1];
-        CornerStep& step = steps[a][c];
-        step.slot = a * 4 + du + 2 * dv;
-        if (a == 0) {  // u = y, v = z
-          step = {du, 0, dv != 0, step.slot};
-        } else if (a == 1) {  // u = z, v = x
-          step = {0, dv, du != 0, step.slot};
-        } else {  // u = x, v = y
-          step = {dv, du, false, step.slot};
-        }
-      }
-    }
-    return steps;
-  }();
-
-  // With smoothing, each cycle's vertex starts at the mean of its faces' centres (naive surface
-  // nets); without, on the lattice point (the voxel surface itself).
-  const bool smooth = options.smoothing_iterations > 0;
-  load_slice(-1);
-  std::int64_t split_vertices = 0;
-  for (int z = 0; z <= nz; ++z) {
-    // Lattice slice z touches voxel slices z − 1 (lo) and z (hi).
-    load_slice(z);
-    const int lo = (z - 1) & 1, hi = z & 1;
-    const std::uint64_t* lo_bits = bits[lo].data();
-    const std::uint64_t* hi_bits = bits[hi].data();
-    const std::uint8_t* lo_labels = with_labels ? labels[lo].data() : nullptr;
-    const std::uint8_t* hi_labels = with_labels ? labels[hi].data() : nullptr;
-    std::array<std::uint32_t*, 2> first = {first_vertex[z & 1].data(),
-                                           first_vertex[(z - 1) & 1].data()};
-    std::array<std::uint8_t*, 2> config_of = {configs[z & 1].data(), configs[(z - 1) & 1].data()};
-    const int r_min = std::min(row_min[lo], row_min[hi]);
-    const int r_max = std::max(row_max[lo], row_max[hi]);
-    if (r_min > r_max) continue;
-    // Lattice row y touches voxel rows y − 1 and y: bit rows y and y + 1.
-    const int y_begin = std::max(0, r_min - 1), y_end = std::min(ny, r_max);
-    for (int y = y_begin; y <= y_end; ++y) {
-      const std::uint64_t* r00 = lo_bits + static_cast<std::size_t>(y) * words;  // dy 0, dz 0
-      const std::uint64_t* r10 = r00 + words;                                    // dy 1, dz 0
-      const std::uint64_t* r01 = hi_bits + static_cast<std::size_t>(y) * words;  // dy 0, dz 1
-      const std::uint64_t* r11 = r01 + words;                                    // dy 1, dz 1
-      for (int w = 0; w + 1 < words; ++w) {
-        const std::uint64_t any = r00[w] | r10[w] | r01[w] | r11[w];
-        const std::uint64_t all = r00[w] & r10[w] & r01[w] & r11[w];
-        const std::uint64_t any_next = r00[w + 1] | r10[w + 1] | r01[w + 1] | r11[w + 1];
-        const std::uint64_t all_next = r00[w + 1] & r10[w + 1] & r01[w + 1] & r11[w + 1];
-        // Lattice point x touches voxel bits x and x + 1.
-        const std::uint64_t any2 = any | (any >> 1) | (any_next << 63);
-        const std::uint64_t all2 = all & ((all >> 1) | (all_next << 63));
-        std::uint64_t active = any2 & ~all2;
-        while (active != 0) {
-          const int x = w * 64 + std::countr_zero(active);
-          active &= active - 1;
-          const unsigned config = TwoBits(r00, x) | (TwoBits(r10, x) << 2) |
-                                  (TwoBits(r01, x) << 4) | (TwoBits(r11, x) << 6);
-          const std::size_t here = static_cast<std::size_t>(y) * lx + x;
-          make_room(8);  // at most eight cycles at a point (checked in BuildTable)
-          first[0][here] = static_cast<std::uint32_t>(vertex_count);
-          config_of[0][here] = static_cast<std::uint8_t>(config);
-          const int fans = table.fan_count[config];
-          split_vertices += fans - 1;
-          // Written a float at a time: a vector built on the stack and reloaded whole stalls
-          // the store forwarding.
-          const float at[3] = {static_cast<float>(x), static_cast<float>(y), static_cast<float>(z)};
-          for (int f = 0; f < fans; ++f) {
-            const float* offset = table.start_offset[config][f].data();
-            float* position = positions[vertex_count].data();
-            float* anchor = anchors[vertex_count].data();
-            for (int c = 0; c < 3; ++c) {
-              position[c] = smooth ? at[c] + offset[c] : at[c];
-              anchor[c] = at[c];
-            }
-            position[3] = anchor[3] = 0.0f;
-            ++vertex_count;
-          }
-          // The quads whose largest corner is this point: between voxel 0 of the block and
-          // voxels 1, 2, 4.
-          const bool occupied0 = (config & 1u) != 0;
-          for (int a = 0; a < 3; ++a) {
-            if (occupied0 == (((config >> (1 << a)) & 1u) != 0)) continue;
-            // (Named values, not an array: an array on the stack, written a value at a time
-            // and copied whole, stalls the store forwarding.)
-            const auto corner = [&](int c, std::uint8_t* cfg) {
-              const CornerStep& step = kSteps[a][c];
-              const std::size_t at_index = here - static_cast<std::size_t>(step.dy) * lx - step.dx;
-              *cfg = config_of[step.previous][at_index];
-              return first[step.previous][at_index] + table.fan_of[*cfg][step.slot];
-            };
-            std::uint8_t config0, config1, config2, config3;
-            std::uint32_t id0 = corner(0, &config0), id1 = corner(1, &config1);
-            const std::uint32_t id2 = corner(2, &config2);
-            std::uint32_t id3 = corner(3, &config3);
-            const std::uint8_t corner_config[4] = {config0, config1, config2, config3};
-            std::uint8_t label = 0;
-            if (with_labels) {
-              // Voxel 0 of the block is (x − 1, y − 1, z − 1); voxel 1 << a is one step along a.
-              const std::ptrdiff_t v0 = static_cast<std::ptrdiff_t>(y - 1) * nx + (x - 1);
-              if (occupied0) {
-                label = lo_labels[v0];
-              } else if (a == 0) {
-                label = lo_labels[v0 + 1];
-              } else if (a == 1) {
-                label = lo_labels[v0 + nx];
-              } else {
-                label = hi_labels[v0];
-              }
-            }
-            // Edge 0: c(1,1) → c(0,1) (+u from c(1,1)); 1: c(0,1) → c(0,0) (+v from c(0,1));
-            // 2: c(0,0) → c(1,0) (+u from c(1,0)); 3: c(1,0) → c(1,1) (+v from c(1,1)).
-            const int u_bit = U(a) * 2 + 1, v_bit = V(a) * 2 + 1;
-            const unsigned diagonal =
-                ((table.diagonal_dirs[corner_config[0]] >> u_bit) & 1u) |
-                (((table.diagonal_dirs[corner_config[1]] >> v_bit) & 1u) << 1) |
-                (((table.diagonal_dirs[corner_config[3]] >> u_bit) & 1u) << 2) |
-                (((table.diagonal_dirs[corner_config[0]] >> v_bit) & 1u) << 3);
-            if (diagonal == 0) {
-              if (!occupied0) std::swap(id1, id3);  // reverse the orientation
-              quads.push_back({id0, id1, id2, id3});
-              add_neighbour(id0, id1);
-              add_neighbour(id1, id2);
-              add_neighbour(id2, id3);
-              add_neighbour(id3, id0);
-              if (with_labels) quad_labels.push_back(label);
-            } else {
-              SpecialQuad special;
-              special.corner = {id0, id1, id2, id3};
-              special.p = {x, y, z};
-              special.axis = static_cast<std::uint8_t>(a);
-              special.diagonal_edges = static_cast<std::uint8_t>(diagonal);
-              special.outward_positive = occupied0;
-              special.label = label;
-              specials.push_back(special);
-            }
-          }
-        }
-      }
+  // The sweep in parts of about equal runs (so about equal surface), one per thread, each
+  // numbering its own vertices; appended in order they are exactly what one sweep gives.
+  const SweepInput input{runs,
+                         with_labels ? &occupancy.labels : nullptr,
+                         TableFor(options.diagonal_contact),
+                         i0,
+                         j0,
+                         k0,
+                         nx,
+                         ny,
+                         nz,
+                         occupied.size(),
+                         options.smoothing_iterations > 0};
+  std::vector<int> z_bounds = {0};  // lattice slices of each part
+  const int threads = ThreadCount(options.threads);
+  if (occupied.size() >= kVoxelsPerPart) {
+    const int part_count = static_cast<int>(
+        std::min<std::size_t>(static_cast<std::size_t>(threads), occupied.size() / kVoxelsPerPart));
+    for (int p = 1; p < part_count; ++p) {
+      const int z = runs[runs.size() * static_cast<std::size_t>(p) / part_count].k - k0;
+      if (z > z_bounds.back()) z_bounds.push_back(z);
     }
   }
-  ENSEMBLE_CHECK(run_cursor == runs.size(), "meshing loaded ", run_cursor, " of ", runs.size(),
-                 " voxel runs");
+  z_bounds.push_back(nz + 1);
+  std::vector<SweptSlices> swept(z_bounds.size() - 1);
+  ParallelFor(static_cast<int>(swept.size()), threads,
+              [&](int p) { swept[p] = SweepSlices(input, z_bounds[p], z_bounds[p + 1]); });
+  for (std::size_t p = 1; p < swept.size(); ++p) AppendPart(swept[0], std::move(swept[p]));
+  SurfaceParts& parts = swept[0].parts;
+  std::vector<Eigen::Array4f>& positions = parts.positions;
+  std::vector<Eigen::Array4f>& anchors = parts.anchors;
+  std::vector<Slots>& slots = parts.slots;
+  std::vector<std::uint8_t>& degree = parts.degree;
+  std::vector<std::array<std::uint32_t, 2>>& overflow = parts.overflow;
+  const std::vector<std::array<std::uint32_t, 4>>& quads = parts.quads;
+  const std::vector<std::uint8_t>& quad_labels = parts.quad_labels;
+  std::vector<SpecialQuad>& specials = parts.specials;
+  std::size_t& vertex_count = parts.vertex_count;
 
   // ---- Diagonal edges: one midpoint vertex per pair of quads, shared by the pair. ----
   std::int64_t diagonal_edges = 0;
@@ -597,7 +766,7 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
                          static_cast<float>(q.p[2]), 0.0f);
       mid[u] -= 0.5f * static_cast<float>(kCorners[e][0] + kCorners[(e + 1) % 4][0]);
       mid[v] -= 0.5f * static_cast<float>(kCorners[e][1] + kCorners[(e + 1) % 4][1]);
-      add_vertex(mid, mid);
+      parts.AddVertex(mid, mid);
       specials[keys[n].special].midpoint[keys[n].edge] = id;
       specials[keys[n + 1].special].midpoint[keys[n + 1].edge] = id;
       ++diagonal_edges;
@@ -628,11 +797,11 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
     centre[v] -= 0.5f;
     const auto centre_id = static_cast<std::uint32_t>(vertex_count);
     special_centre.push_back(centre_id);
-    add_vertex(centre, centre);
+    parts.AddVertex(centre, centre);
     for (int r = 0; r < n; ++r) {
-      add_neighbour(rim[r], rim[(r + 1) % n]);
-      add_neighbour(rim[r], centre_id);
-      add_neighbour(centre_id, rim[r]);
+      parts.AddNeighbour(rim[r], rim[(r + 1) % n]);
+      parts.AddNeighbour(rim[r], centre_id);
+      parts.AddNeighbour(centre_id, rim[r]);
     }
   }
   special_rim_start.push_back(static_cast<std::uint32_t>(special_rim.size()));
@@ -644,36 +813,34 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
   anchors.resize(vertex_count);
   slots.resize(vertex_count);
   degree.resize(vertex_count);
+  // Each thread smooths and converts a range of the vertices (and triangulates one of the
+  // quads); the few vertices with more than six neighbours are finished on one thread between
+  // the smoothing steps.
+  const int vertex_threads = static_cast<int>(std::clamp<std::size_t>(
+      vertex_count / kVerticesPerThread, 1, static_cast<std::size_t>(threads)));
   if (options.smoothing_iterations > 0) {
     // Empty slots point at a dummy vertex at the origin.
     const auto dummy = static_cast<std::uint32_t>(vertex_count);
-    for (Slots& vertex_slots : slots) {
-      for (std::uint32_t& slot : vertex_slots) slot = slot == kNoNeighbour ? dummy : slot;
-    }
     std::sort(overflow.begin(), overflow.end());
     std::vector<float> inverse_degree(vertex_count);
-    for (std::size_t id = 0; id < vertex_count; ++id) {
-      inverse_degree[id] = 1.0f / static_cast<float>(degree[id]);
-    }
     // Taubin's λ|μ smoothing (a shrinking step, then an inflating one: a low-pass filter that
     // keeps the volume), each step clamped to the vertex's box round its anchor.
     constexpr float kLambda = 0.63f, kMu = -0.67f;
     const float reach = static_cast<float>(options.max_offset_voxels);
     positions.push_back(Eigen::Array4f::Zero());  // the dummy
-    std::vector<Eigen::Array4f> next(positions.size(), Eigen::Array4f::Zero());
-    for (int iteration = 0; iteration < 2 * options.smoothing_iterations; ++iteration) {
-      const float step = iteration % 2 == 0 ? kLambda : kMu;
-      const Eigen::Array4f* from = positions.data();
-      Eigen::Array4f* to = next.data();
-      const auto move = [&](std::size_t id, const Eigen::Array4f& sum) {
-        const Eigen::Array4f moved = from[id] * (1 - step) + sum * (step * inverse_degree[id]);
-        to[id] = moved.max(anchors[id] - reach).min(anchors[id] + reach);
-      };
-      const std::uint32_t* slot = slots.data()->data();
-      for (std::size_t id = 0; id < vertex_count; ++id, slot += kSlots) {
-        move(id, (from[slot[0]] + from[slot[1]]) + (from[slot[2]] + from[slot[3]]) +
-                     (from[slot[4]] + from[slot[5]]));
-      }
+    std::vector<Eigen::Array4f> next(positions.size());
+    next.back() = Eigen::Array4f::Zero();
+    Eigen::Array4f* from = positions.data();
+    Eigen::Array4f* to = next.data();
+    float step = kLambda;
+    const auto move = [&](std::size_t id, const Eigen::Array4f& sum) {
+      const Eigen::Array4f moved = from[id] * (1 - step) + sum * (step * inverse_degree[id]);
+      to[id] = moved.max(anchors[id] - reach).min(anchors[id] + reach);
+    };
+    int iteration = 0;
+    bool slots_ready = false;
+    const auto between_steps = [&]() noexcept {
+      if (!std::exchange(slots_ready, true)) return;   // the first phase readied the slots
       for (std::size_t n = 0; n < overflow.size();) {  // the few vertices with more neighbours
         const std::uint32_t id = overflow[n][0];
         Eigen::Array4f sum = Eigen::Array4f::Zero();
@@ -681,40 +848,62 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
         for (; n < overflow.size() && overflow[n][0] == id; ++n) sum += from[overflow[n][1]];
         move(id, sum);
       }
-      positions.swap(next);
-    }
+      std::swap(from, to);
+      ++iteration;
+      step = iteration % 2 == 0 ? kLambda : kMu;
+    };
+    std::barrier<decltype(between_steps)> step_done(vertex_threads, between_steps);
+    RunTogether(vertex_threads, [&](int t) {
+      const auto [begin, end] = PartOf(vertex_count, vertex_threads, t);
+      for (std::size_t id = begin; id < end; ++id) {
+        for (std::uint32_t& slot : slots[id]) slot = slot == kNoNeighbour ? dummy : slot;
+        inverse_degree[id] = 1.0f / static_cast<float>(degree[id]);
+      }
+      step_done.arrive_and_wait();
+      for (int k = 0; k < 2 * options.smoothing_iterations; ++k) {
+        const std::uint32_t* slot = slots[begin].data();
+        for (std::size_t id = begin; id < end; ++id, slot += kSlots) {
+          move(id, (from[slot[0]] + from[slot[1]]) + (from[slot[2]] + from[slot[3]]) +
+                       (from[slot[4]] + from[slot[5]]));
+        }
+        step_done.arrive_and_wait();
+      }
+    });
+    if (from != positions.data()) positions.swap(next);
     positions.pop_back();
   }
   st.smooth_s = SecondsSince(smooth_start);
 
   // ---- Triangles and world coordinates. ----
   mesh.vertices_in_world.resize(vertex_count);
+  mesh.faces.resize(2 * quads.size() + special_rim.size());
+  if (with_labels) mesh.face_labels.resize(mesh.faces.size());
   const Eigen::Array3f offset =
       (occupancy.grid.origin_in_world + occupancy.grid.voxel_m * Eigen::Vector3d(i0, j0, k0))
           .cast<float>()
           .array();
   const auto voxel_m = static_cast<float>(occupancy.grid.voxel_m);
-  for (std::size_t id = 0; id < vertex_count; ++id) {
-    mesh.vertices_in_world[id] = (offset + voxel_m * positions[id].head<3>()).matrix();
-  }
-  mesh.faces.resize(2 * quads.size() + special_rim.size());
-  std::array<std::uint32_t, 3>* face = mesh.faces.data();
-  for (const auto& q : quads) {
-    if ((positions[q[0]] - positions[q[2]]).matrix().squaredNorm() <=
-        (positions[q[1]] - positions[q[3]]).matrix().squaredNorm()) {
-      *face++ = {q[0], q[1], q[2]};
-      *face++ = {q[0], q[2], q[3]};
-    } else {
-      *face++ = {q[0], q[1], q[3]};
-      *face++ = {q[1], q[2], q[3]};
+  ParallelFor(vertex_threads, vertex_threads, [&](int t) {
+    const auto [v_begin, v_end] = PartOf(vertex_count, vertex_threads, t);
+    for (std::size_t id = v_begin; id < v_end; ++id) {
+      mesh.vertices_in_world[id] = (offset + voxel_m * positions[id].head<3>()).matrix();
     }
-  }
-  if (with_labels) {
-    mesh.face_labels.resize(mesh.faces.size());
-    for (std::size_t q = 0; q < quad_labels.size(); ++q) {
-      mesh.face_labels[2 * q] = mesh.face_labels[2 * q + 1] = quad_labels[q];
+    const auto [q_begin, q_end] = PartOf(quads.size(), vertex_threads, t);
+    std::array<std::uint32_t, 3>* face = mesh.faces.data() + 2 * q_begin;
+    for (std::size_t n = q_begin; n < q_end; ++n) {
+      const auto& q = quads[n];
+      if ((positions[q[0]] - positions[q[2]]).matrix().squaredNorm() <=
+          (positions[q[1]] - positions[q[3]]).matrix().squaredNorm()) {
+        *face++ = {q[0], q[1], q[2]};
+        *face++ = {q[0], q[2], q[3]};
+      } else {
+        *face++ = {q[0], q[1], q[3]};
+        *face++ = {q[1], q[2], q[3]};
+      }
+      if (with_labels) mesh.face_labels[2 * n] = mesh.face_labels[2 * n + 1] = quad_labels[n];
     }
-  }
+  });
+  std::array<std::uint32_t, 3>* face = mesh.faces.data() + 2 * quads.size();
   for (std::size_t s = 0; s < specials.size(); ++s) {
     const std::uint32_t b = special_rim_start[s], e = special_rim_start[s + 1];
     for (std::uint32_t r = b; r < e; ++r) {
@@ -723,7 +912,8 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
     }
   }
   st.boundary_quads = static_cast<std::int64_t>(quads.size() + specials.size());
-  st.split_vertices = split_vertices;
+  st.split_vertices = parts.split_vertices;
+  st.sweep_parts = static_cast<int>(swept.size());
   st.diagonal_edges = diagonal_edges;
   st.vertices = static_cast<std::int64_t>(vertex_count);
   st.triangles = static_cast<std::int64_t>(mesh.faces.size());

@@ -24,7 +24,9 @@
 //      centres (an isolated voxel becomes a small cube).
 //   4. Each quad is split along its shorter diagonal.
 // The work is proportional to the surface, not the grid: the occupancy is swept slice by slice
-// (two slices of bit rows at a time), visiting only lattice points on the voxel surface.
+// (two slices of bit rows at a time), visiting only lattice points on the voxel surface. Threads
+// sweep parts of the slices, numbering their vertices on their own, and the parts are joined
+// where they meet: the mesh is the same, bit for bit, for any number of threads.
 #pragma once
 
 #include <cstdint>
@@ -57,6 +59,9 @@ struct MeshOptions {
   // Copy the occupancy's part labels (when it has them) onto the faces: each face takes the
   // label of the occupied voxel it bounds.
   bool face_labels = true;
+  // Threads for the sweep, the smoothing and the triangles (0: one per core); the mesh is the
+  // same for any number.
+  int threads = 0;
 
   Status Validate() const;
 };
@@ -69,6 +74,7 @@ struct MeshStats {
   std::int64_t diagonal_edges = 0;  // lattice edges where four quads meet
   std::int64_t vertices = 0;
   std::int64_t triangles = 0;
+  int sweep_parts = 0;   // parts of the slices swept on their own threads
   double extract_s = 0;  // the sweep: surface quads, vertices and their neighbours
   double smooth_s = 0;
   double total_s = 0;

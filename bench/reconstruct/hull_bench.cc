@@ -6,6 +6,8 @@
 //              [--verify] [--fresh-pages]
 //
 // Prints medians over frames × repeats (milliseconds per frame set) and the speed-up over dense.
+// The mesh of each hull runs on as many threads as the hull; its columns: quads, the surface
+// sweep and the smoothing.
 // --verify also carves every frame set of every configuration densely (not timed) and fails
 // unless both grids are identical. --fresh-pages leaves glibc's default of returning large freed
 // blocks to the kernel (the ensemble binary keeps them: core/memory.h), to measure what that costs.
@@ -92,6 +94,7 @@ struct Timing {
   double footprints = 0;
   double mesh_ms = 0;           // MeshFromOccupancy of the hull (hierarchical runs only)
   double hull_and_mesh_ms = 0;  // both, one after the other, per frame set
+  double mesh_extract_ms = 0, mesh_smooth_ms = 0, mesh_quads = 0;
 };
 
 bool verify = false;
@@ -111,7 +114,7 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   options.threads = threads;
   const VisualHull hull = VisualHull::Create(cameras, options).value();
   std::vector<double> ms, cpu_ms, tables_ms, carve_ms, extract_ms, tests, occupied, cells,
-      footprints, mesh_ms, hull_and_mesh_ms;
+      footprints, mesh_ms, hull_and_mesh_ms, mesh_extract_ms, mesh_smooth_ms, mesh_quads;
   for (int r = 0; r < repeats; ++r) {
     for (const auto& set : sets) {
       std::vector<const SilhouetteMask*> masks;
@@ -132,11 +135,17 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
       occupied.push_back(static_cast<double>(grid.occupied.size()));
       if (!dense) {
         const auto mesh_start = std::chrono::steady_clock::now();
-        const TriangleMesh mesh = MeshFromOccupancy(grid, MeshOptions()).value();
+        MeshOptions mesh_options;
+        mesh_options.threads = threads;  // as many as the hull
+        MeshStats mesh_stats;
+        const TriangleMesh mesh = MeshFromOccupancy(grid, mesh_options, &mesh_stats).value();
         mesh_ms.push_back(
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - mesh_start)
                 .count());
         hull_and_mesh_ms.push_back(ms.back() + mesh_ms.back());
+        mesh_extract_ms.push_back(1e3 * mesh_stats.extract_s);
+        mesh_smooth_ms.push_back(1e3 * mesh_stats.smooth_s);
+        mesh_quads.push_back(static_cast<double>(mesh_stats.boundary_quads));
       }
       if (verify && !dense && r == 0 && hull.CarveDense(masks).value().occupied != grid.occupied) {
         std::fprintf(stderr, "MISMATCH: %.1f mm, %d cameras: the hull differs from the dense one\n",
@@ -159,6 +168,11 @@ Timing Run(const StudioCalibration& rig, const std::vector<std::vector<Silhouett
   t.footprints = Median(footprints);
   t.mesh_ms = Median(mesh_ms);
   t.hull_and_mesh_ms = Median(hull_and_mesh_ms);
+  if (!dense) {
+    t.mesh_extract_ms = Median(mesh_extract_ms);
+    t.mesh_smooth_ms = Median(mesh_smooth_ms);
+    t.mesh_quads = Median(mesh_quads);
+  }
   return t;
 }
 
@@ -205,9 +219,10 @@ int main(int argc, char** argv) {
 
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
-  std::printf("%8s %5s %7s %10s %10s %10s %12s %10s %10s %11s %12s %10s %10s %10s\n", "voxel",
-              "cams", "threads", "hull ms", "cpu ms", "mesh ms", "hull+mesh ms", "tables ms",
-              "cells", "footprints", "voxel tests", "occupied", "carve ms", "extract ms");
+  std::printf("%8s %5s %7s %10s %10s %10s %12s %10s %10s %11s %12s %10s %10s %10s %10s %10s %10s\n",
+              "voxel", "cams", "threads", "hull ms", "cpu ms", "mesh ms", "hull+mesh ms",
+              "tables ms", "cells", "footprints", "voxel tests", "occupied", "carve ms",
+              "extract ms", "mesh quads", "surface ms", "smooth ms");
   for (double voxel_m : {0.02, 0.01, 0.005, 0.0025}) {
     for (int cams : {4, 8, 16}) {
       for (int threads : {1, 2}) {
@@ -218,10 +233,10 @@ int main(int argc, char** argv) {
         const Timing t = Run(rig, sets, cams, voxel_m, threads, repeats, false);
         std::printf(
             "%6.1fmm %5d %7d %10.2f %10.2f %10.2f %12.2f %10.2f %10.0f %11.0f %12.0f %10.0f "
-            "%10.2f %10.2f\n",
+            "%10.2f %10.2f %10.0f %10.2f %10.2f\n",
             voxel_m * 1e3, cams, threads, t.ms, t.cpu_ms, t.mesh_ms, t.hull_and_mesh_ms,
-            t.tables_ms, t.cells, t.footprints, t.voxel_tests, t.occupied, t.carve_ms,
-            t.extract_ms);
+            t.tables_ms, t.cells, t.footprints, t.voxel_tests, t.occupied, t.carve_ms, t.extract_ms,
+            t.mesh_quads, t.mesh_extract_ms, t.mesh_smooth_ms);
       }
     }
   }

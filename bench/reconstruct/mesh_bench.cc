@@ -4,9 +4,11 @@
 //
 //   mesh_bench [--repeats N] [--frame F] [--color]
 //
-// Prints the median and the fastest wall time (ms) of each stage over the repeats, and the
-// thread's CPU time, single-threaded.
+// Prints the median and the fastest wall time (ms) over the repeats on 1 and on 2 threads (their
+// repeats interleaved, so both see the same machine), the stages' medians, and the median of the
+// repeats' 1-thread / 2-thread ratios.
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -31,7 +33,6 @@ using namespace ensemble::reconstruct;
 namespace {
 
 using ensemble::bench::Median;
-using ensemble::bench::ThreadCpuMs;
 
 double Min(const std::vector<double>& v) {
   return v.empty() ? 0 : *std::min_element(v.begin(), v.end());
@@ -65,10 +66,8 @@ int main(int argc, char** argv) {
   plan.frame_count = scenario.frame_count;
   const sim::SceneFrame scene = sim::SampleScene(scenario, plan, frame);
 
-  std::printf("%-22s %9s %8s %8s | %8s %8s %8s %8s %8s\n", "occupancy", "voxels", "quads", "verts",
-              "med ms", "min ms", "cpu ms", "extract", "smooth");
-  std::printf("%-22s %9s %8s %8s | %8s %8s %8s %8s %8s\n", "", "", "", "", "wall", "wall", "median",
-              "min", "min");
+  std::printf("%-22s %9s %8s %8s | %7s %8s %8s %8s %8s %8s\n", "occupancy", "voxels", "quads",
+              "verts", "threads", "med ms", "min ms", "extract", "smooth", "speed-up");
   TriangleMesh mesh_for_color;
   for (const double voxel : {0.01, 0.005}) {
     if (only_voxel > 0 && std::abs(voxel - only_voxel) > 1e-9) continue;
@@ -80,27 +79,36 @@ int main(int argc, char** argv) {
       }
       occupancy.labels.clear();  // as the visual hull gives it
       occupancy.Normalize();
-      std::vector<double> wall, cpu, extract, smooth;
+      std::array<std::vector<double>, 2> wall, extract, smooth;
+      std::vector<double> ratio;
       MeshStats stats;
       TriangleMesh mesh;
       for (int r = 0; r < repeats; ++r) {
-        const double cpu0 = ThreadCpuMs();
-        const auto t0 = std::chrono::steady_clock::now();
-        mesh = MeshFromOccupancy(occupancy, MeshOptions(), &stats).value();
-        wall.push_back(
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                .count());
-        cpu.push_back(ThreadCpuMs() - cpu0);
-        extract.push_back(1e3 * stats.extract_s);
-        smooth.push_back(1e3 * stats.smooth_s);
+        for (const int threads : {1, 2}) {
+          MeshOptions options;
+          options.threads = threads;
+          const auto t0 = std::chrono::steady_clock::now();
+          mesh = MeshFromOccupancy(occupancy, options, &stats).value();
+          wall[threads - 1].push_back(
+              std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                  .count());
+          extract[threads - 1].push_back(1e3 * stats.extract_s);
+          smooth[threads - 1].push_back(1e3 * stats.smooth_s);
+        }
+        ratio.push_back(wall[0].back() / wall[1].back());
       }
       char name[64];
       std::snprintf(name, sizeof name, "%s at %.0f mm", both ? "both actors" : "actor A",
                     1e3 * voxel);
-      std::printf("%-22s %9zu %8lld %8lld | %8.2f %8.2f %8.2f %8.2f %8.2f\n", name,
-                  occupancy.occupied.size(), static_cast<long long>(stats.boundary_quads),
-                  static_cast<long long>(stats.vertices), Median(wall), Min(wall), Median(cpu),
-                  Min(extract), Min(smooth));
+      for (const int threads : {1, 2}) {
+        const int t = threads - 1;
+        std::printf("%-22s %9zu %8lld %8lld | %7d %8.2f %8.2f %8.2f %8.2f", name,
+                    occupancy.occupied.size(), static_cast<long long>(stats.boundary_quads),
+                    static_cast<long long>(stats.vertices), threads, Median(wall[t]), Min(wall[t]),
+                    Median(extract[t]), Median(smooth[t]));
+        if (threads == 2) std::printf(" %7.2fx", Median(ratio));
+        std::printf("\n");
+      }
       if (voxel == 0.005 && both) mesh_for_color = mesh;
     }
   }

@@ -471,6 +471,59 @@ TEST(MeshFromOccupancy, CheckerboardsAndRandomSoupsStayManifold) {
   }
 }
 
+// The sweep's parts meet in a solid block sprinkled with random voxels (split vertices, diagonal
+// edges and vertices with more than six neighbours on every seam): the mesh must not depend on
+// the threads at all.
+TEST(MeshFromOccupancy, AnyNumberOfThreadsGivesTheSameMesh) {
+  std::mt19937 random(11);
+  std::bernoulli_distribution coin(0.15);
+  std::uniform_int_distribution<int> part(1, 3);
+  std::vector<std::array<int, 3>> soup;
+  for (int k = 0; k < 72; ++k)
+    for (int j = 0; j < 72; ++j)
+      for (int i = 0; i < 72; ++i) {
+        const bool in_block = i >= 6 && i < 66 && j >= 6 && j < 66 && k >= 4 && k < 68;
+        if (in_block || coin(random)) soup.push_back({i, j, k});
+      }
+  OccupancyGrid occupancy = Voxels({72, 72, 72}, soup);
+  ASSERT_GE(occupancy.occupied.size(), std::size_t{3} << 16);  // enough for three parts
+  for (std::size_t v = 0; v < occupancy.occupied.size(); ++v) {
+    occupancy.labels.push_back(static_cast<std::uint8_t>(part(random)));
+  }
+  for (const DiagonalContact rule : {DiagonalContact::kJoin, DiagonalContact::kSeparate}) {
+    for (const int iterations : {0, MeshOptions().smoothing_iterations}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "rule " << static_cast<int>(rule) << ", iterations " << iterations);
+      MeshOptions options;
+      options.diagonal_contact = rule;
+      options.smoothing_iterations = iterations;
+      options.threads = 1;
+      MeshStats one_stats;
+      const TriangleMesh one = MeshFromOccupancy(occupancy, options, &one_stats).value();
+      EXPECT_EQ(one_stats.sweep_parts, 1);
+      EXPECT_GT(one_stats.diagonal_edges, 1000);
+      ExpectClosedManifold(CheckMeshTopology(one), /*cavities=*/-1);
+      for (const int threads : {2, 3}) {
+        options.threads = threads;
+        MeshStats stats;
+        const TriangleMesh many = MeshFromOccupancy(occupancy, options, &stats).value();
+        EXPECT_EQ(stats.sweep_parts, threads);
+        EXPECT_EQ(stats.split_vertices, one_stats.split_vertices);
+        EXPECT_EQ(stats.diagonal_edges, one_stats.diagonal_edges);
+        ASSERT_EQ(many.vertices_in_world.size(), one.vertices_in_world.size()) << threads;
+        ASSERT_EQ(many.faces.size(), one.faces.size()) << threads;
+        std::size_t moved = 0;
+        for (std::size_t v = 0; v < one.vertices_in_world.size(); ++v) {
+          moved += many.vertices_in_world[v] != one.vertices_in_world[v];
+        }
+        EXPECT_EQ(moved, 0u) << threads << " threads";
+        EXPECT_TRUE(many.faces == one.faces) << threads << " threads";
+        EXPECT_TRUE(many.face_labels == one.face_labels) << threads << " threads";
+      }
+    }
+  }
+}
+
 TEST(MeshFromOccupancy, RejectsBadInputWithAMessage) {
   OccupancyGrid unsorted = Voxels({4, 4, 4}, {{1, 1, 1}, {2, 2, 2}});
   std::swap(unsorted.occupied[0], unsorted.occupied[1]);
