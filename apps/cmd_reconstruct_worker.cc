@@ -87,6 +87,7 @@ Result<reconstruct::JobFunction> MakeJobFunction(const WorkerFlags& flags,
   ENSEMBLE_ASSIGN_OR_RETURN(options.hull.grid,
                             reconstruct::VolumeFromText(flags.volume, flags.voxel_m));
   options.hull.threads = config.threads;
+  options.mesh.threads = config.threads;
   options.color.threads = config.threads;
   ENSEMBLE_ASSIGN_OR_RETURN(StudioCalibration calibration, ReadCalibration(flags.calib_path));
   ENSEMBLE_ASSIGN_OR_RETURN(

@@ -399,6 +399,7 @@ Result<TakeReconstructSummary> ReconstructTake(
   const int workers = options.workers > 0 ? options.workers : cores;
   ReconstructOptions per_frame = ro;
   per_frame.hull.threads = std::max(1, cores / workers);
+  per_frame.mesh.threads = per_frame.hull.threads;
   per_frame.color.threads = per_frame.hull.threads;
   ENSEMBLE_ASSIGN_OR_RETURN(FrameSetReconstructor reconstructor,
                             FrameSetReconstructor::Create(calibration, std::move(backgrounds),

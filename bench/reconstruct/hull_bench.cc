@@ -219,6 +219,19 @@ int main(int argc, char** argv) {
 
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
+  // The comparison first, in a fresh process: after the 2.5 mm rows (hundreds of MB allocated
+  // and freed) the 5 mm figures come out up to a quarter slower.
+  if (dense) {
+    const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
+    const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
+    std::printf(
+        "5 mm, 16 cameras, 2 threads: hierarchical %.2f ms (+ mesh %.2f ms: hull + mesh "
+        "%.2f ms), dense %.1f ms: %.1fx\n",
+        fast.ms, fast.mesh_ms, fast.hull_and_mesh_ms, slow.ms, slow.ms / fast.ms);
+    std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
+                fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
+    std::printf("\n");
+  }
   std::printf("%8s %5s %7s %10s %10s %10s %12s %10s %10s %11s %12s %10s %10s %10s %10s %10s %10s\n",
               "voxel", "cams", "threads", "hull ms", "cpu ms", "mesh ms", "hull+mesh ms",
               "tables ms", "cells", "footprints", "voxel tests", "occupied", "carve ms",
@@ -239,16 +252,6 @@ int main(int argc, char** argv) {
             t.mesh_quads, t.mesh_extract_ms, t.mesh_smooth_ms);
       }
     }
-  }
-  if (dense) {
-    const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
-    const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
-    std::printf(
-        "\n5 mm, 16 cameras, 2 threads: hierarchical %.2f ms (+ mesh %.2f ms: hull + mesh "
-        "%.2f ms), dense %.1f ms: %.1fx\n",
-        fast.ms, fast.mesh_ms, fast.hull_and_mesh_ms, slow.ms, slow.ms / fast.ms);
-    std::printf("  voxel tests: hierarchical %.0f, dense %.0f; occupied %.0f vs %.0f\n",
-                fast.voxel_tests, slow.voxel_tests, fast.occupied, slow.occupied);
   }
   if (verify) {
     std::printf("verify: %s\n", mismatches == 0 ? "every hull equals the dense one" : "MISMATCHES");
