@@ -13,9 +13,10 @@ endfunction()
 # Label `slow` keeps a test out of the sanitizer pass (scripts/test): with
 # ENSEMBLE_BUILD_SLOW_TESTS off (the asan preset) such a suite is neither built nor registered,
 # unless its target is asked for by name. SERIAL: its cases run alone (a whole simulated studio
-# loads both cores).
+# loads both cores). ONE_PROCESS: the binary is one ctest test, not one per case, for suites whose
+# cases share a fixture set up once per process (SetUpTestSuite rendering a take).
 function(ensemble_test name)
-  cmake_parse_arguments(ARG "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "SERIAL;ONE_PROCESS" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   ensemble_target_defaults(${name})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest GTest::gtest_main)
@@ -31,7 +32,12 @@ function(ensemble_test name)
   if(ARG_SERIAL)
     list(APPEND properties RUN_SERIAL TRUE)
   endif()
-  if(properties)
+  if(ARG_ONE_PROCESS)
+    add_test(NAME ${name} COMMAND ${name})
+    if(properties)
+      set_tests_properties(${name} PROPERTIES ${properties})
+    endif()
+  elseif(properties)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${properties})
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)

@@ -9,4 +9,4 @@ ensemble_test(export_test SOURCES export_test.cc LIBS ensemble_reconstruct TinyG
 ensemble_test(dispatch_test SOURCES dispatch_test.cc LIBS ensemble_reconstruct)
 ensemble_test(middlebury_test SOURCES middlebury_test.cc LIBS ensemble_reconstruct opencv_imgcodecs SERIAL)
 target_compile_definitions(middlebury_test PRIVATE ENSEMBLE_SHARED_DATA_DIR="${ENSEMBLE_ROOT}/../shared/data")
-ensemble_test(pipeline_test SOURCES pipeline_test.cc LIBS ensemble_reconstruct ensemble_simulators opencv_imgcodecs LABELS slow SERIAL)
+ensemble_test(pipeline_test SOURCES pipeline_test.cc LIBS ensemble_reconstruct ensemble_simulators opencv_imgcodecs LABELS slow SERIAL ONE_PROCESS)
