@@ -220,7 +220,7 @@ int main(int argc, char** argv) {
   std::printf("visual hull, handshake frames from 100 every 50 (%d), 2 × 2 × 2 m, medians\n",
               frame_count);
   // The comparison first, in a fresh process: after the 2.5 mm rows (hundreds of MB allocated
-  // and freed) the 5 mm figures come out up to a quarter slower.
+  // and freed) the 5 mm figures came out about a quarter slower.
   if (dense) {
     const Timing fast = Run(rig, sets, 16, 0.005, 2, repeats, false);
     const Timing slow = Run(rig, sets, 16, 0.005, 2, 1, true);
