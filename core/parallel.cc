@@ -7,9 +7,13 @@
 
 namespace ensemble {
 
+int ThreadsOrCores(int threads) {
+  return threads > 0 ? threads
+                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
 void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = std::min(threads, n);
+  threads = std::min(ThreadsOrCores(threads), n);
   if (threads <= 1) {
     for (int i = 0; i < n; ++i) fn(i);
     return;

@@ -6,6 +6,9 @@
 
 namespace ensemble {
 
+// `threads`, or one per core when it is 0 or less: what a `threads` option's 0 means.
+int ThreadsOrCores(int threads);
+
 // Calls fn(i) for every i in [0, n) on up to `threads` threads (0: one per core), the caller's
 // among them; returns when all calls have returned. Calls run in any order; fn must be safe to
 // call concurrently.

@@ -31,11 +31,6 @@ std::pair<std::size_t, std::size_t> PartOf(std::size_t n, int parts, int t) {
   return {n * static_cast<std::size_t>(t) / parts, n * static_cast<std::size_t>(t + 1) / parts};
 }
 
-int ThreadCount(int threads) {
-  return threads > 0 ? threads
-                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-}
-
 // Less work than this per thread is done on one: a thread's start costs more.
 constexpr std::size_t kVoxelsPerPart = std::size_t{1} << 16;
 constexpr std::size_t kVerticesPerThread = std::size_t{1} << 14;
@@ -689,7 +684,7 @@ Result<TriangleMesh> MeshFromOccupancy(const OccupancyGrid& occupancy, const Mes
                          occupied.size(),
                          options.smoothing_iterations > 0};
   std::vector<int> z_bounds = {0};  // lattice slices of each part
-  const int threads = ThreadCount(options.threads);
+  const int threads = ThreadsOrCores(options.threads);
   if (occupied.size() >= kVoxelsPerPart) {
     const int part_count = static_cast<int>(
         std::min<std::size_t>(static_cast<std::size_t>(threads), occupied.size() / kVoxelsPerPart));
@@ -1321,8 +1316,7 @@ Result<std::vector<Eigen::Vector3f>> SampleSurface(const TriangleMesh& mesh, int
 std::vector<double> Distances(const std::vector<Eigen::Vector3f>& samples,
                               const TriangleLocator& locator, int threads) {
   std::vector<double> distances(samples.size());
-  const int n =
-      threads == 0 ? std::max(1, static_cast<int>(std::thread::hardware_concurrency())) : threads;
+  const int n = ThreadsOrCores(threads);
   const auto work = [&](int part) {
     const std::size_t b = samples.size() * part / n, e = samples.size() * (part + 1) / n;
     for (std::size_t s = b; s < e; ++s) distances[s] = locator.Distance(samples[s]);

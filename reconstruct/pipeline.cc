@@ -6,7 +6,6 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
-#include <thread>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -395,7 +394,7 @@ Result<TakeReconstructSummary> ReconstructTake(
   }
 
   // Frame sets run `workers` at a time, each with the rest of the cores for its own stages.
-  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int cores = ThreadsOrCores(0);
   const int workers = options.workers > 0 ? options.workers : cores;
   ReconstructOptions per_frame = ro;
   per_frame.hull.threads = std::max(1, cores / workers);

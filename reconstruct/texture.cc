@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
 
+#include "core/parallel.h"
 #include "reconstruct/mesh.h"
 
 namespace ensemble::reconstruct {
@@ -350,10 +351,8 @@ Result<VertexColorStats> ColorVertices(const std::vector<const Camera*>& cameras
   stats.vertices = static_cast<std::int64_t>(vertex_count);
   stats.vertices_per_camera.assign(cameras.size(), 0);
 
-  const int thread_count = std::max(
-      1, std::min(static_cast<int>(cameras.size()),
-                  options.threads == 0 ? static_cast<int>(std::thread::hardware_concurrency())
-                                       : options.threads));
+  const int thread_count =
+      std::max(1, std::min(static_cast<int>(cameras.size()), ThreadsOrCores(options.threads)));
   std::vector<Accumulator> accumulators(thread_count);
   std::atomic<std::size_t> next_camera{0};
   std::mutex stats_mutex;
