@@ -139,8 +139,9 @@ Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioCo
             << 100 * compared.worst_focal_relative
             << " %, principal point <= " << compared.worst_principal_point_px
             << " px, camera centres <= " << 1e3 * compared.worst_centre_m << " mm, floor tilt "
-            << compared.floor_tilt_deg << " deg\n      " << path << ", report in "
-            << (out / "calib-report").string() << "/index.html\n";
+            << compared.floor_tilt_deg << " deg; the true error is within the reported 3σ for "
+            << compared.covered_3sigma << " of " << compared.parameters << " parameters\n      "
+            << path << ", report in " << (out / "calib-report").string() << "/index.html\n";
   if (report.rms_px > 0.5) return Internal("the calibration's reprojection RMS exceeds 0.5 px");
   *calibrated = report.calibration;
   return nlohmann::json{{"calibration", path},
@@ -150,7 +151,9 @@ Result<nlohmann::json> StageCalibrate(const DemoOptions& options, const StudioCo
                         {"worst_principal_point_px", compared.worst_principal_point_px},
                         {"worst_rotation_deg", compared.worst_rotation_deg},
                         {"worst_centre_error_m", compared.worst_centre_m},
-                        {"floor_tilt_deg", compared.floor_tilt_deg}};
+                        {"floor_tilt_deg", compared.floor_tilt_deg},
+                        {"parameters_within_3sigma", compared.covered_3sigma},
+                        {"parameters", compared.parameters}};
 }
 
 // Stage: the simulated studio performs the scenario twice, each actor alone, with its own

@@ -14,6 +14,14 @@ add_executable(calib_bench calib/calib_bench.cc)
 ensemble_target_defaults(calib_bench)
 target_link_libraries(calib_bench PRIVATE ensemble_calib ensemble_simulators)
 
+add_executable(calib_coverage_bench calib/calib_coverage_bench.cc)
+ensemble_target_defaults(calib_coverage_bench)
+target_link_libraries(calib_coverage_bench PRIVATE ensemble_calib ensemble_sim_checks)
+
+add_executable(color_bench calib/color_bench.cc)
+ensemble_target_defaults(color_bench)
+target_link_libraries(color_bench PRIVATE ensemble_calib ensemble_simulators)
+
 add_executable(hull_bench reconstruct/hull_bench.cc)
 ensemble_target_defaults(hull_bench)
 target_link_libraries(hull_bench PRIVATE ensemble_reconstruct ensemble_simulators opencv_imgcodecs)

@@ -114,7 +114,7 @@ std::string BoardSpec::Fingerprint() const {
   out.precision(9);
   out << BoardTypeName(type) << " " << rows << "x" << cols << " " << square_m;
   if (type == BoardType::kCharuco) out << " " << marker_m << " " << dictionary;
-  out << " detector-v1";
+  out << " detector-v2";  // v2: ChArUco corners refined inside the markers' margin
   return out.str();
 }
 

@@ -12,17 +12,21 @@ namespace ensemble::calib {
 namespace {
 
 // OpenCV 4.6's ChArUco corners are 0.5 px off (opencv/opencv#25539) and some misplaced
-// (opencv/opencv_contrib#3367); cornerSubPix is unbiased, so each corner is refined again from
-// where OpenCV put it: a wide window first (it reaches misplaced corners), then a narrow one. The
-// windows span a good part of a square but never reach the next corner.
-void RefineCorners(const cv::Mat& gray8, std::vector<cv::Point2f>* corners) {
+// (opencv/opencv_contrib#3367); cornerSubPix is unbiased where the window holds only the two
+// edges that cross at the corner, so each corner is refined again from where OpenCV put it: a
+// wide window first (it reaches misplaced corners), then a narrow one that stays inside the white
+// margin around the markers. A window that reaches the markers' edges is pulled towards them:
+// face on, the pulls of the two markers at a corner cancel, but in a foreshortened view they do
+// not, and the bias is the same in every view of a camera. It made the bundle adjustment's errors
+// 2.2 times the σ it reported (docs/decisions.md, "ChArUco corners").
+void RefineCorners(const cv::Mat& gray8, double last_fraction, std::vector<cv::Point2f>* corners) {
   for (std::size_t k = 0; k < corners->size(); ++k) {
     double nearest = 1e9;
     for (std::size_t j = 0; j < corners->size(); ++j) {
       if (j != k) nearest = std::min(nearest, cv::norm((*corners)[j] - (*corners)[k]));
     }
     std::vector<cv::Point2f> one = {(*corners)[k]};
-    for (double fraction : {0.35, 0.15}) {
+    for (double fraction : {0.35, last_fraction}) {
       const int half = std::clamp(static_cast<int>(fraction * nearest), 2, 10);
       cv::cornerSubPix(gray8, one, cv::Size(half, half), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 1e-3));
@@ -50,7 +54,10 @@ Result<BoardDetection> DetectCharuco(const cv::Mat& gray8, const BoardSpec& boar
   std::vector<int> ids;
   cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray8, charuco, corners, ids);
   if (ids.empty()) return detection;
-  RefineCorners(gray8, &corners);
+  // The white margin between a corner and the markers beside it, as a fraction of the square
+  // (nearest corners are a square apart); 0.8 of it leaves room for the edges' blur.
+  const double margin = (board.square_m - board.marker_m) / (2 * board.square_m);
+  RefineCorners(gray8, std::min(0.15, 0.8 * margin), &corners);
 
   for (std::size_t k = 0; k < ids.size(); ++k) {
     if (ids[k] < 0 || ids[k] >= board.corner_count()) continue;

@@ -66,6 +66,13 @@ Result<TruthComparison> CompareWithTruth(const CalibrationReport& report,
   out.floor_tilt_deg = std::acos(std::clamp(normal.z(), -1.0, 1.0)) * 180 / std::numbers::pi;
   out.floor_height_m = origin.dot(normal) / normal.z();
 
+  constexpr const char* kIntrinsicNames[9] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
+  constexpr const char* kPoseNames[6] = {"rx", "ry", "rz", "tx", "ty", "tz"};
+  auto count = [&out](const char* name, double error, double sigma) {
+    ++out.parameters;
+    out.covered_3sigma += std::abs(error) <= 3 * sigma;
+    out.normalized_errors[name].push_back(error / sigma);
+  };
   for (const CameraReport& c : report.cameras) {
     const Camera& t = *truth.Find(c.id);
     const auto& d = t.intrinsics.distortion.coeffs;
@@ -80,9 +87,7 @@ Result<TruthComparison> CompareWithTruth(const CalibrationReport& report,
                                  d[4]};
     for (int k = 0; k < 9; ++k) {
       if (c.intrinsics[k].sigma == 0) continue;  // held fixed
-      ++out.parameters;
-      out.covered_3sigma +=
-          std::abs(c.intrinsics[k].value - true_intr[k]) <= 3 * c.intrinsics[k].sigma;
+      count(kIntrinsicNames[k], c.intrinsics[k].value - true_intr[k], c.intrinsics[k].sigma);
     }
     if (c.id == report.reference_camera) continue;
     const Rigid3d true_cam_from_ref = t.cam_from_world * ref_truth->cam_from_world.Inverse();
@@ -95,11 +100,9 @@ Result<TruthComparison> CompareWithTruth(const CalibrationReport& report,
       true_rotation = other;
     Eigen::Matrix<double, 6, 1> true_pose;
     true_pose << true_rotation, true_cam_from_ref.translation;
-    for (int k = 0; k < 6; ++k) {
-      ++out.parameters;
-      out.covered_3sigma +=
-          std::abs(c.pose_in_reference[k] - true_pose[k]) <= 3 * std::sqrt(c.pose_covariance(k, k));
-    }
+    for (int k = 0; k < 6; ++k)
+      count(kPoseNames[k], c.pose_in_reference[k] - true_pose[k],
+            std::sqrt(c.pose_covariance(k, k)));
   }
   return out;
 }

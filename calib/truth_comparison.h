@@ -2,6 +2,10 @@
 // the figures of the acceptance and whether the reported uncertainty covers the error.
 #pragma once
 
+#include <map>
+#include <string>
+#include <vector>
+
 #include "calib/calibrate.h"
 
 namespace ensemble::calib {
@@ -21,6 +25,10 @@ struct TruthComparison {
   // covariance is in) whose true error lies within 3σ of the report's uncertainty.
   int parameters = 0;
   int covered_3sigma = 0;
+  // (estimate − truth) / σ of each of those parameters, by kind: "fx" "fy" "cx" "cy" "k1" "k2"
+  // "p1" "p2" "k3", and "rx" "ry" "rz" (angle-axis) "tx" "ty" "tz" of the poses. Where σ is
+  // honest their RMS is about 1; above 1, the report is overconfident by that factor.
+  std::map<std::string, std::vector<double>> normalized_errors;
 };
 
 // Fails when a calibrated camera is not in `truth`.

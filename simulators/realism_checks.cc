@@ -175,12 +175,7 @@ Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double m
                                                      static_cast<float>(spec.square_m),
                                                      static_cast<float>(spec.marker_m), dictionary);
   const std::vector<Eigen::Vector3d> corners_in_board = CharucoCornersInBoard(spec);
-  calib::BoardSpec board_spec;
-  board_spec.rows = spec.squares_y;
-  board_spec.cols = spec.squares_x;
-  board_spec.square_m = spec.square_m;
-  board_spec.marker_m = spec.marker_m;
-  board_spec.dictionary = "DICT_4X4_50";  // spec.dictionary
+  const calib::BoardSpec board_spec = SimCharucoBoard();
   auto params = cv::aruco::DetectorParameters::create();
   params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
   TakePlan plan;
@@ -256,6 +251,84 @@ Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double m
     result.p90_error_px = errors[errors.size() * 9 / 10];
   }
   return result;
+}
+
+calib::BoardSpec SimCharucoBoard() {
+  const CharucoSpec spec;
+  calib::BoardSpec b;
+  b.type = calib::BoardType::kCharuco;
+  b.rows = spec.squares_y;
+  b.cols = spec.squares_x;
+  b.square_m = spec.square_m;
+  b.marker_m = spec.marker_m;
+  b.dictionary = "DICT_4X4_50";  // spec.dictionary
+  b.thickness_m = kBoardThicknessM;
+  return b;
+}
+
+Result<RenderedBoardViews> ObserveRenderedCharuco(const StudioCalibration& rig, std::uint32_t seed,
+                                                  int frame_step) {
+  if (frame_step < 1) return InvalidArgument("frame_step must be at least 1");
+  const Scenario& scenario = *FindScenario("charuco");
+  TakePlan plan;
+  plan.frame_count = scenario.frame_count;
+  LookOptions look;
+  look.seed = seed;
+  ENSEMBLE_ASSIGN_OR_RETURN(auto textures, LoadTextures());
+  const Renderer renderer(
+      rig, DrawColorResponses(static_cast<int>(rig.cameras.size()), seed, false), look, textures);
+  const CharucoSpec spec;
+  const calib::BoardSpec board = SimCharucoBoard();
+  RenderedBoardViews out;
+  for (const Camera& cam : rig.cameras) {
+    calib::CameraObservations obs;
+    obs.id = cam.id;
+    obs.name = ToString(cam.id);
+    obs.width_px = cam.intrinsics.width_px;
+    obs.height_px = cam.intrinsics.height_px;
+    out.observations.push_back(std::move(obs));
+  }
+  std::vector<Status> failures(rig.cameras.size());
+  for (int f = 0; f < plan.frame_count; f += frame_step) {
+    if (scenario.floor_first_frame >= 0 && f >= scenario.floor_first_frame)
+      out.floor_views.push_back(std::to_string(f));
+    const SceneFrame scene = SampleScene(scenario, plan, f);
+    const Rigid3d& world_from_board = scene.board->world_from_board;
+    ParallelFor(static_cast<int>(rig.cameras.size()), 0, [&](int c) {
+      const Camera& cam = rig.cameras[c];
+      const Eigen::Vector3d towards_viewer = world_from_board.rotation * -Eigen::Vector3d::UnitZ();
+      const Eigen::Vector3d centre =
+          world_from_board * Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0);
+      if (towards_viewer.dot(cam.CentreInWorld() - centre) <= 0) return;
+      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+      for (double u : {0.0, spec.width_m()}) {
+        for (double v : {0.0, spec.height_m()}) {
+          const auto px = cam.PixelFromWorld(world_from_board * Eigen::Vector3d(u, v, 0));
+          if (!px) return;
+          x0 = std::min(x0, px->x()), x1 = std::max(x1, px->x());
+          y0 = std::min(y0, px->y()), y1 = std::max(y1, px->y());
+        }
+      }
+      auto even = [](double v, int hi) { return std::clamp(static_cast<int>(v) & ~1, 0, hi); };
+      const int w = cam.intrinsics.width_px, h = cam.intrinsics.height_px;
+      const Renderer::PixelRect region{even(x0 - 16, w), even(y0 - 16, h), even(x1 + 18, w),
+                                       even(y1 + 18, h)};
+      if (region.x1 - region.x0 < 32 || region.y1 - region.y0 < 32) return;
+      Image image;
+      renderer.Render(c, scene.primitives, f, PixelFormat::kBayerGR8, &image, nullptr, &region);
+      const cv::Mat gray = GrayOfRegion(image, Clip(region, w, h));
+      auto d = calib::DetectBoard(gray, board);
+      if (!d.ok()) {
+        failures[c] = d.status();
+        return;
+      }
+      if (d->empty()) return;
+      for (auto& p : d->pixels) p += Eigen::Vector2d(region.x0, region.y0);
+      out.observations[c].views[std::to_string(f)] = *std::move(d);
+    });
+  }
+  for (const Status& s : failures) ENSEMBLE_RETURN_IF_ERROR(s);
+  return out;
 }
 
 Result<HullCheckResult> CheckHullContainsOccupancy(const std::string& scenario_name, int frame,

@@ -4,11 +4,15 @@
 // against the true occupancy. Shared by the tests (on a subset) and bench/ (in full).
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "calib/board.h"
+#include "calib/observations.h"
+#include "core/calibration_io.h"
 #include "core/status.h"
 
 namespace ensemble::sim {
@@ -37,6 +41,20 @@ struct CharucoDetectionResult {
 // 4.6's ChArUco corners with cv::cornerSubPix; otherwise OpenCV's corners as they come.
 Result<CharucoDetectionResult> EvaluateCharucoDetection(int frame_step, double max_angle_deg,
                                                         int camera_count, bool refine);
+
+// The sim's ChArUco board (textures.h CharucoSpec) as a board file describes it.
+calib::BoardSpec SimCharucoBoard();
+
+// Every `frame_step`-th frame of the charuco scene seen by `rig`, rendered (noise seed `seed`,
+// BayerGR8) and detected with the calibration's detector, in memory: what a take of the scene
+// holds without its 8 GB of frames on disk. Only the views in which the printed side faces the
+// camera are rendered, and only the board's part of each image. Views are named by frame index.
+struct RenderedBoardViews {
+  std::vector<calib::CameraObservations> observations;  // one per camera of `rig`
+  std::vector<std::string> floor_views;                 // the frames with the board on the floor
+};
+Result<RenderedBoardViews> ObserveRenderedCharuco(const StudioCalibration& rig, std::uint32_t seed,
+                                                  int frame_step);
 
 struct HullCheckResult {
   long long true_voxels = 0;

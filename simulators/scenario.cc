@@ -258,11 +258,13 @@ BoardPose FloorBoard(double t_on_floor) {
 // `wide`: the calibration board's path. The sheet's centre wanders over ±1.5 m of floor and
 // ±0.55 m of height (a Lissajous figure), so that it shows up near and far and in every part of
 // each camera's image, and its normal sweeps round once every 2.4 s. Otherwise (the
-// colour chart) it stays within 0.6 m of the middle and turns round once.
-BoardPose MovingBoard(double t, double height_m, bool wide, const Vector2d& sheet_m) {
+// colour chart) it stays within 0.6 m of the middle and turns round once in `turn_s`, so that
+// every camera of the ring sees it.
+BoardPose MovingBoard(double t, double height_m, bool wide, const Vector2d& sheet_m,
+                      double turn_s) {
   Vector3d centre(0.6 * std::sin(2 * kPi * t / 6.0), 0.6 * std::cos(2 * kPi * t / 8.0),
                   height_m + 0.35 * std::sin(2 * kPi * t / 5.0));
-  double yaw = 2 * kPi * t / 6.0;
+  double yaw = 2 * kPi * t / turn_s;
   double tilt = 0.45 * std::sin(2 * kPi * t / 4.0);
   double roll = 0.3 * std::sin(2 * kPi * t / 7.0);
   if (wide) {
@@ -332,14 +334,15 @@ std::vector<Scenario> MakeScenarios() {
     s.kind = kind;
     s.frame_count = frames + floor_frames;
     s.floor_first_frame = floor_frames > 0 ? frames : -1;
-    const double floor_from_s = frames / s.fps;
+    const double floor_from_s = frames / s.fps;  // the moving part's duration
     const bool wide = kind == SceneKind::kCharuco;
     const Vector2d sheet_m =
         wide ? Vector2d(CharucoSpec().width_m(), CharucoSpec().height_m())
              : Vector2d(ColorChartSpec().width_m(), ColorChartSpec().height_m());
     s.board = [height, floor_from_s, floor_frames, wide, sheet_m](double t) {
-      return floor_frames > 0 && t >= floor_from_s - 1e-9 ? FloorBoard(t - floor_from_s)
-                                                          : MovingBoard(t, height, wide, sheet_m);
+      return floor_frames > 0 && t >= floor_from_s - 1e-9
+                 ? FloorBoard(t - floor_from_s)
+                 : MovingBoard(t, height, wide, sheet_m, /*turn_s=*/floor_from_s);
     };
     all.push_back(std::move(s));
   };

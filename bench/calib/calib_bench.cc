@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
     }
     std::printf("render: %.1f s\n", SecondsSince(t0));
   }
-  calib::BoardSpec board;  // the sim's board: 7 x 5 squares of 10 cm, DICT_4X4_50
+  calib::BoardSpec board;  // the defaults are the sim's board: 9 × 11 squares of 10 cm, DICT_4X4_50
   board.thickness_m = sim::kBoardThicknessM;
   calib::ObservationOptions observe;
   observe.board = board;  // no cache: detection is measured

@@ -16,6 +16,7 @@
 #include "calib/observations.h"
 #include "calib/truth_comparison.h"
 
+#include "simulators/realism_checks.h"
 #include "simulators/studio_sim.h"
 
 namespace ensemble::calib {
@@ -23,19 +24,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
-
-// The sim's ChArUco board (simulators/textures.h CharucoSpec) as a board file describes it.
-BoardSpec SimBoard() {
-  BoardSpec b;
-  b.type = BoardType::kCharuco;
-  b.rows = 11;
-  b.cols = 9;
-  b.square_m = 0.10;
-  b.marker_m = 0.075;
-  b.dictionary = "DICT_4X4_50";
-  b.thickness_m = sim::kBoardThicknessM;
-  return b;
-}
 
 // A camera's observations before any view: its id, name and image size.
 CameraObservations NoViewsYet(const Camera& cam) {
@@ -45,65 +33,6 @@ CameraObservations NoViewsYet(const Camera& cam) {
   obs.width_px = cam.intrinsics.width_px;
   obs.height_px = cam.intrinsics.height_px;
   return obs;
-}
-
-// The charuco scene's views rendered and detected in memory: only the views in which the printed
-// side faces the camera (there is nothing to detect in the others) and only the board's part of
-// each image. These are the pixels a take of the scene holds there (the noise is a hash of seed,
-// camera, frame and pixel), without 8 GB of frames on disk; the take path itself is tested below
-// on a lighter take.
-std::vector<CameraObservations> ObserveRenderedBoard(const StudioCalibration& rig,
-                                                     std::uint32_t seed) {
-  const sim::Scenario& scenario = *sim::FindScenario("charuco");
-  sim::TakePlan plan;
-  plan.frame_count = scenario.frame_count;
-  sim::LookOptions look;
-  look.seed = seed;
-  const sim::Renderer renderer(
-      rig, sim::DrawColorResponses(static_cast<int>(rig.cameras.size()), seed, false), look,
-      sim::LoadTextures().value());
-  const sim::CharucoSpec spec;
-  const BoardSpec board = SimBoard();
-  std::vector<CameraObservations> observations;
-  for (const Camera& cam : rig.cameras) observations.push_back(NoViewsYet(cam));
-  for (int f = 0; f < plan.frame_count; ++f) {
-    const sim::SceneFrame scene = sim::SampleScene(scenario, plan, f);
-    const Rigid3d& world_from_board = scene.board->world_from_board;
-    sim::ParallelFor(static_cast<int>(rig.cameras.size()), 0, [&](int c) {
-      const Camera& cam = rig.cameras[c];
-      const Eigen::Vector3d towards_viewer = world_from_board.rotation * -Eigen::Vector3d::UnitZ();
-      const Eigen::Vector3d centre =
-          world_from_board * Eigen::Vector3d(spec.width_m() / 2, spec.height_m() / 2, 0);
-      if (towards_viewer.dot(cam.CentreInWorld() - centre) <= 0) return;
-      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
-      for (double u : {0.0, spec.width_m()}) {
-        for (double v : {0.0, spec.height_m()}) {
-          const auto px = cam.PixelFromWorld(world_from_board * Eigen::Vector3d(u, v, 0));
-          if (!px) return;
-          x0 = std::min(x0, px->x()), x1 = std::max(x1, px->x());
-          y0 = std::min(y0, px->y()), y1 = std::max(y1, px->y());
-        }
-      }
-      auto even = [](double v, int hi) { return std::clamp(static_cast<int>(v) & ~1, 0, hi); };
-      const int w = cam.intrinsics.width_px, h = cam.intrinsics.height_px;
-      const sim::Renderer::PixelRect region{even(x0 - 16, w), even(y0 - 16, h), even(x1 + 18, w),
-                                            even(y1 + 18, h)};
-      if (region.x1 - region.x0 < 32 || region.y1 - region.y0 < 32) return;
-      Image image;
-      renderer.Render(c, scene.primitives, f, PixelFormat::kBayerGR8, &image, nullptr, &region);
-      // The region starts on even pixels, so it keeps the image's Bayer phase.
-      Image part(region.x1 - region.x0, region.y1 - region.y0, PixelFormat::kBayerGR8);
-      image.AsMat()(cv::Rect(region.x0, region.y0, part.width_px(), part.height_px()))
-          .copyTo(part.AsMat());
-      cv::Mat gray;
-      cv::cvtColor(ToRgb8(part).value().AsMat(), gray, cv::COLOR_RGB2GRAY);
-      BoardDetection d = DetectBoard(gray, board).value();
-      if (d.empty()) return;
-      for (auto& p : d.pixels) p += Eigen::Vector2d(region.x0, region.y0);
-      observations[c].views[std::to_string(f)] = std::move(d);
-    });
-  }
-  return observations;
 }
 
 void SaveObservations(const std::vector<CameraObservations>& observations,
@@ -158,7 +87,7 @@ class StudioCalibration16 : public ::testing::Test {
     if (keep && fs::exists(keep)) {
       observations_ = LoadObservations(keep);
     } else {
-      observations_ = ObserveRenderedBoard(truth_, 1);
+      observations_ = sim::ObserveRenderedCharuco(truth_, 1, 1).value().observations;
       if (keep) SaveObservations(observations_, keep);
     }
     detect_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -169,7 +98,7 @@ class StudioCalibration16 : public ::testing::Test {
 
   static CalibrateOptions Options() {
     CalibrateOptions options;
-    options.board = SimBoard();
+    options.board = sim::SimCharucoBoard();
     options.floor_views = floor_views_;
     if (std::getenv("ENSEMBLE_CALIB_VERBOSE"))
       options.progress = [](const std::string& line) { std::printf("  %s\n", line.c_str()); };
@@ -210,12 +139,20 @@ void StudioCalibration16::MatchesTheTruth() {
       100 * truth->worst_focal_relative, truth->worst_principal_point_px, truth->worst_rotation_deg,
       1e3 * truth->worst_centre_m, report->rms_px, report->outliers.size(), truth->floor_tilt_deg,
       1e3 * truth->floor_height_m, truth->covered_3sigma, truth->parameters);
+  for (const auto& [name, z] : truth->normalized_errors) {
+    double sq = 0;
+    for (double v : z) sq += v * v;
+    std::printf("%s %.2f  ", name.c_str(), std::sqrt(sq / z.size()));
+  }
+  std::printf("(RMS of error / σ)\n");
   EXPECT_LE(truth->worst_focal_relative, 0.001);
   EXPECT_LE(truth->worst_principal_point_px, 0.5);
   EXPECT_LE(truth->worst_rotation_deg, 0.05);
   EXPECT_LE(truth->worst_centre_m, 0.002);
   EXPECT_LE(truth->floor_tilt_deg, 0.05);
   EXPECT_LE(std::abs(truth->floor_height_m), 0.001);
+  // Honest uncertainty: about 99.7 % expected. Corners refined over the markers' edges gave 82 %.
+  EXPECT_GE(truth->covered_3sigma, 0.95 * truth->parameters);
 }
 
 void StudioCalibration16::CameraWithoutSharedViewsIsNamedAndTheRestCalibrate() {
@@ -263,7 +200,7 @@ TEST(TakeObservation, ObservesATakeAndCachesItsDetections) {
   ASSERT_TRUE(floor.ok());
   EXPECT_EQ(*floor, (std::vector<std::string>{"25", "26"}));  // path frames 250 and 260
   ObservationOptions observe;
-  observe.board = SimBoard();
+  observe.board = sim::SimCharucoBoard();
   observe.cache_dir = (take / "results" / "calib-detections").string();
   std::vector<std::string> progress;
   observe.progress = [&](const std::string& line) { progress.push_back(line); };
@@ -307,7 +244,7 @@ void StudioCalibration16::DetectedCornersLieOnTheTrueProjections() {
   const sim::Scenario& scenario = *sim::FindScenario("charuco");
   sim::TakePlan plan;
   plan.frame_count = scenario.frame_count;
-  const auto corners = SimBoard().CornersInBoard();
+  const auto corners = sim::SimCharucoBoard().CornersInBoard();
   const sim::CharucoSpec spec;
   std::vector<double> errors;
   Eigen::Vector2d mean_offset = Eigen::Vector2d::Zero();
@@ -365,7 +302,7 @@ TEST(CalibrationUncertainty, ThreeSigmaCoversTheErrorOverTwentySeeds) {
   const sim::Scenario& scenario = *sim::FindScenario("charuco");
   sim::TakePlan plan;
   plan.frame_count = scenario.frame_count;
-  const BoardSpec board = SimBoard();
+  const BoardSpec board = sim::SimCharucoBoard();
   const auto corners = board.CornersInBoard();
   const sim::CharucoSpec spec;
   int covered = 0, total = 0;
@@ -426,7 +363,7 @@ TEST(CalibrationInput, NoBoardViewsIsAClearError) {
   empty.width_px = 1600;
   empty.height_px = 1200;
   CalibrateOptions options;
-  options.board = SimBoard();
+  options.board = sim::SimCharucoBoard();
   const auto report = Calibrate({empty}, options);
   ASSERT_FALSE(report.ok());
   EXPECT_THAT(report.status().message(), HasSubstr("cam0: the board was found"));
@@ -472,7 +409,7 @@ TEST(ImageFolders, AnUnreadableImageIsNamed) {
   fs::create_directories(dir / "cam0");
   std::ofstream(dir / "cam0" / "0001.png") << "this is not a png";
   ObservationOptions observe;
-  observe.board = SimBoard();
+  observe.board = sim::SimCharucoBoard();
   const auto result = ObserveImageFolders({{"cam0", (dir / "cam0").string()}}, observe);
   ASSERT_FALSE(result.ok());
   EXPECT_THAT(result.status().message(), HasSubstr("0001.png"));

@@ -248,14 +248,13 @@ void RenderChartTake(const std::string& dir, int cameras, int frames, std::uint3
   ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
 }
 
-// Eight cameras and the chart's first 30 frames (its normal sweeps 0..70° of azimuth): cameras
-// 0, 1, 2 and 7 see it, the far side of the ring does not. One render for every check (the
-// render and the calibration take most of this suite's time).
+// Eight cameras and the chart's first 30 frames (its normal turns through 108° of azimuth): the
+// cameras on that side of the ring see it, the far side does not. One render for every check
+// (the render and the calibration take most of this suite's time).
 //
 // The start: the sim's per-camera responses (gains ±40/20/40 %, gamma 2.2 ± 0.5, crosstalk up
 // to 15 %) differ from one reference camera by an amount that depends on the draw; seed 3 starts
-// from 15.4 ΔE00 over cameras 1, 2 and 7 (seed 1: 5.2 over those three, whose draws happen to
-// lie close to cam0's).
+// from 15.3 ΔE00. bench/calib/color_bench runs the whole turn on 16 cameras over many seeds.
 TEST(ColorCalibTake, CorrectsEveryCameraThatSawTheChartToWithinTwoDeltaE00) {
   const TempDir dir("ensemble-color-test");
   const std::string take = dir.Sub("chart");

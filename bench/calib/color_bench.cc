@@ -1,0 +1,103 @@
+// Colour correction over many simulated studios: for each seed, the colorchart scene rendered
+// with that seed's per-camera responses (gains, gamma, crosstalk, vignetting) on a ring of
+// cameras, and every camera corrected to the first. Reported per seed: the cameras corrected, the
+// mean CIEDE2000 difference from the reference before and after (the issue: ≤ 2 after, from a
+// start of ≥ 8), the camera that started closest and the one that ended worst.
+//
+//   color_bench [--seeds N] [--first-seed S] [--cameras C] [--frame-step K]
+//
+// Defaults: 10 seeds from 1, 16 cameras, every 2nd frame of the chart's turn (50 frames). Half
+// the studio's resolution with half its field of view, as color_test renders it: the chart is as
+// many pixels wide as in the full studio at a quarter of the cost.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+
+#include "calib/color.h"
+#include "core/memory.h"
+#include "simulators/studio_sim.h"
+
+namespace {
+
+int Usage(const char* why) {
+  std::fprintf(stderr,
+               "%s\nusage: color_bench [--seeds N] [--first-seed S] [--cameras C] "
+               "[--frame-step K]\n",
+               why);
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
+  using namespace ensemble;
+  int seeds = 10, first_seed = 1, cameras = 16, frame_step = 2;
+  for (int i = 1; i < argc; ++i) {
+    int* target = std::strcmp(argv[i], "--seeds") == 0        ? &seeds
+                  : std::strcmp(argv[i], "--first-seed") == 0 ? &first_seed
+                  : std::strcmp(argv[i], "--cameras") == 0    ? &cameras
+                  : std::strcmp(argv[i], "--frame-step") == 0 ? &frame_step
+                                                              : nullptr;
+    if (target == nullptr) return Usage((std::string("unknown option ") + argv[i]).c_str());
+    if (i + 1 >= argc) return Usage((std::string(argv[i]) + " needs a value").c_str());
+    *target = std::atoi(argv[++i]);
+  }
+  if (seeds < 1 || first_seed < 0 || cameras < 2 || frame_step < 1)
+    return Usage("--seeds and --frame-step must be at least 1, --cameras at least 2");
+
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "ensemble-color-bench";
+  std::printf(
+      "seed  render s  calibrate s  corrected  ΔE00 before  closest camera  ΔE00 after  worst "
+      "camera\n");
+  int starts_at_8 = 0, ends_within_2 = 0, all_seen = 0;
+  for (int seed = first_seed; seed < first_seed + seeds; ++seed) {
+    std::filesystem::remove_all(dir);
+    sim::SimOptions options;
+    options.scenario = "colorchart";
+    options.color_variation = true;
+    options.seed = static_cast<std::uint32_t>(seed);
+    options.frame_step = frame_step;
+    options.rig.camera_count = cameras;
+    options.rig.width_px = 800;
+    options.rig.height_px = 600;
+    options.rig.vertical_fov_deg = 32;
+    options.rig.look_at_in_world = Eigen::Vector3d(0, 0, 1.4);
+    options.write_silhouettes = options.write_occupancy = options.write_meshes = false;
+    auto t0 = std::chrono::steady_clock::now();
+    if (auto r = sim::RenderTakes(options, dir.string(), nullptr); !r.ok())
+      return std::fprintf(stderr, "%s\n", r.status().ToString().c_str()), 1;
+    const double render_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const auto result = calib::CalibrateColorFromTake(dir.string(), {});
+    if (!result.ok()) return std::fprintf(stderr, "%s\n", result.status().ToString().c_str()), 1;
+    int corrected = 0;
+    const calib::CameraColorReport* closest = nullptr;
+    const calib::CameraColorReport* worst = nullptr;
+    for (const calib::CameraColorReport& c : result->cameras) {
+      if (!c.status.ok() || c.camera == result->corrections.reference) continue;
+      ++corrected;
+      if (!closest || c.before.mean_de00 < closest->before.mean_de00) closest = &c;
+      if (!worst || c.after.mean_de00 > worst->after.mean_de00) worst = &c;
+    }
+    if (closest == nullptr) return std::fprintf(stderr, "seed %d: no camera corrected\n", seed), 1;
+    starts_at_8 += result->MeanBefore() >= 8;
+    ends_within_2 += worst->after.mean_de00 <= 2;
+    all_seen += corrected + 1 == cameras;
+    std::printf("%4d  %8.1f  %11.1f  %5d/%-3d  %11.2f  %6s %6.2f  %10.2f  %5s %.2f\n", seed,
+                render_s, result->seconds, corrected + 1, cameras, result->MeanBefore(),
+                ToString(closest->camera).c_str(), closest->before.mean_de00, result->MeanAfter(),
+                ToString(worst->camera).c_str(), worst->after.mean_de00);
+    std::fflush(stdout);
+  }
+  std::filesystem::remove_all(dir);
+  std::printf(
+      "\n%d seeds: every camera corrected in %d; mean start ≥ 8 ΔE00 in %d; every camera within "
+      "2 ΔE00 after in %d\n",
+      seeds, all_seen, starts_at_8, ends_within_2);
+  return 0;
+}
