@@ -1,7 +1,8 @@
 // Checks that the simulated studio is realistic enough for the real algorithms to work on it
 // unchanged: OpenCV's face detector on the rendered faces, OpenCV's ChArUco detector on the
 // rendered board (against the true corners), and the visual hull of the true silhouettes
-// against the true occupancy. Shared by the tests (on a subset) and bench/ (in full).
+// against the true occupancy; and the charuco scene's board views as the calibration detects
+// them. Shared by the tests (on a subset) and bench/ (in full).
 #pragma once
 
 #include <cstdint>

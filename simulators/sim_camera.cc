@@ -101,6 +101,7 @@ Status SimCamera::Trigger(TriggerMode source) {
       return Status::Ok();
     }
     ++pending_triggers_;
+    triggered_at_ = std::chrono::steady_clock::now();
   }
   wake_.notify_all();
   return Status::Ok();
@@ -120,8 +121,7 @@ void SimCamera::Run() {
       next += period;
       if (wake_.wait_until(lock, next, [&] { return stop_; })) break;
     }
-    const auto exposure_start =
-        settings_.trigger != TriggerMode::kFreeRun ? std::chrono::steady_clock::now() : next;
+    const auto exposure_start = settings_.trigger != TriggerMode::kFreeRun ? triggered_at_ : next;
     lock.unlock();
     Expose(exposure_start);
     lock.lock();

@@ -5,6 +5,7 @@
 // drift against the host.
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <memory>
@@ -46,8 +47,10 @@ class SimCamera final : public capture::Camera {
   SimCamera() = default;
   void Run();
   Status Trigger(TriggerMode source);
-  // One frame into the pool (called by the thread, lock not held). A free-running sensor's
-  // exposure is clocked by the device, so its timestamp is the scheduled time, not the wake-up.
+  // One frame into the pool (called by the thread, lock not held). The exposure's timestamp is
+  // when the sensor started it: a triggered sensor at the trigger, a free-running one at its
+  // scheduled time, never when this thread happens to wake (on a loaded host that can be more
+  // than half a period later, and the frame would be numbered as the next trigger's).
   void Expose(std::chrono::steady_clock::time_point exposure_start);
 
   std::shared_ptr<const TakeReader> take_;
@@ -60,6 +63,7 @@ class SimCamera final : public capture::Camera {
   std::deque<Frame> pool_;
   bool running_ = false, stop_ = false;
   int pending_triggers_ = 0;
+  std::chrono::steady_clock::time_point triggered_at_;  // of the pending trigger
   capture::CameraHealth health_;
   std::thread thread_;
   std::int64_t frames_exposed_ = 0;

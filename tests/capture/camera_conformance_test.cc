@@ -1,5 +1,7 @@
 // One conformance suite for every camera backend (libcamera's lc-compliance, in spirit). Each
 // backend registers a factory; a backend whose device is absent is skipped, not failed.
+#include <pthread.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -277,6 +279,49 @@ TEST(SimCamera, RefusesWhatItCannotDo) {
   other.width_px = 640;
   EXPECT_NE(opened->first->Configure(other).message().find("render a take"), std::string::npos);
   EXPECT_FALSE(opened->first->SoftwareTrigger().ok());  // not started
+}
+
+// A triggered sensor exposes at the trigger, however late the thread that delivers its frame
+// runs. That thread is held off here for 30 ms after the trigger (it shares the test's CPU, and
+// the test spins at real-time priority): the frame must still be stamped at the trigger. Stamped
+// when the thread woke, a loaded studio machine numbered its frames as the next trigger's.
+TEST(SimCamera, ATriggeredExposureIsStampedAtTheTriggerHoweverLateItsThreadRuns) {
+  if (!testing::IsRoot()) GTEST_SKIP() << "real-time priority needs root";
+  cpu_set_t one_cpu, before;
+  ASSERT_EQ(::pthread_getaffinity_np(::pthread_self(), sizeof(before), &before), 0);
+  CPU_ZERO(&one_cpu);
+  CPU_SET(::sched_getcpu(), &one_cpu);
+  ASSERT_EQ(::pthread_setaffinity_np(::pthread_self(), sizeof(one_cpu), &one_cpu), 0);
+  auto opened = OpenSim();
+  ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+  Camera& camera = *opened->first;
+  CameraSettings settings = opened->second;
+  settings.trigger = TriggerMode::kSoftware;
+  ASSERT_TRUE(camera.Configure(settings).ok());
+  ASSERT_TRUE(camera.Start().ok());  // its thread inherits the one CPU
+  const sim::SimCameraClock clock;   // the one OpenSim gives the camera
+  auto steady_ns = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
+  };
+  for (int i = 0; i < 3; ++i) {
+    sched_param realtime{}, normal{};
+    realtime.sched_priority = 1;
+    ASSERT_EQ(::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &realtime), 0);
+    const auto triggered = std::chrono::steady_clock::now();
+    ASSERT_TRUE(camera.SoftwareTrigger().ok());
+    while (std::chrono::steady_clock::now() - triggered < std::chrono::milliseconds(30)) {
+    }
+    ASSERT_EQ(::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &normal), 0);
+    auto frame = camera.NextFrame(std::chrono::milliseconds(500));
+    ASSERT_TRUE(frame.ok() && frame->has_value()) << "trigger " << i;
+    const double exposed_ns =
+        ((*frame)->meta.device_ns.ns() - clock.offset_ns) / (1.0 + clock.drift_ppm * 1e-6);
+    const double after_trigger_ms = (exposed_ns - steady_ns(triggered)) * 1e-6;
+    EXPECT_GE(after_trigger_ms, 0.0) << "trigger " << i;
+    EXPECT_LT(after_trigger_ms, 2.0) << "trigger " << i;  // the thread ran 30 ms later
+  }
+  ASSERT_TRUE(camera.Stop().ok());
+  ASSERT_EQ(::pthread_setaffinity_np(::pthread_self(), sizeof(before), &before), 0);
 }
 
 TEST(V4l2Camera, RefusesWhatTheDriverAdjustsNamingWhatItOffers) {
