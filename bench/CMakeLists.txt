@@ -16,11 +16,11 @@ target_link_libraries(calib_bench PRIVATE ensemble_calib ensemble_simulators)
 
 add_executable(calib_coverage_bench calib/calib_coverage_bench.cc)
 ensemble_target_defaults(calib_coverage_bench)
-target_link_libraries(calib_coverage_bench PRIVATE ensemble_calib ensemble_sim_checks)
+target_link_libraries(calib_coverage_bench PRIVATE ensemble_calib ensemble_sim_checks CLI11::CLI11)
 
 add_executable(color_bench calib/color_bench.cc)
 ensemble_target_defaults(color_bench)
-target_link_libraries(color_bench PRIVATE ensemble_calib ensemble_simulators)
+target_link_libraries(color_bench PRIVATE ensemble_calib ensemble_simulators CLI11::CLI11)
 
 add_executable(hull_bench reconstruct/hull_bench.cc)
 ensemble_target_defaults(hull_bench)

@@ -13,10 +13,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <map>
 #include <string>
 #include <vector>
+
+#include <CLI/CLI.hpp>
 
 #include "calib/calibrate.h"
 #include "calib/truth_comparison.h"
@@ -36,30 +37,20 @@ double Rms(const std::vector<double>& v) {
   return v.empty() ? 0 : std::sqrt(sq / static_cast<double>(v.size()));
 }
 
-int Usage(const char* why) {
-  std::fprintf(stderr,
-               "%s\nusage: calib_coverage_bench [--seeds N] [--first-seed S] [--frame-step K]\n",
-               why);
-  return 2;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   using namespace ensemble;
   int seeds = 20, first_seed = 1, frame_step = 3;
-  for (int i = 1; i < argc; ++i) {
-    int* target = std::strcmp(argv[i], "--seeds") == 0        ? &seeds
-                  : std::strcmp(argv[i], "--first-seed") == 0 ? &first_seed
-                  : std::strcmp(argv[i], "--frame-step") == 0 ? &frame_step
-                                                              : nullptr;
-    if (target == nullptr) return Usage((std::string("unknown option ") + argv[i]).c_str());
-    if (i + 1 >= argc) return Usage((std::string(argv[i]) + " needs a value").c_str());
-    *target = std::atoi(argv[++i]);
-  }
-  if (seeds < 1 || first_seed < 0 || frame_step < 1)
-    return Usage("--seeds and --frame-step must be at least 1, --first-seed at least 0");
+  CLI::App app(
+      "calib_coverage_bench: see the comment at the top of bench/calib/calib_coverage_bench.cc");
+  app.add_option("--seeds", seeds, "studios (seeds) to calibrate")->check(CLI::Range(1, 100000));
+  app.add_option("--first-seed", first_seed, "the first seed")->check(CLI::Range(0, 100000));
+  app.add_option("--frame-step", frame_step,
+                 "every K-th frame of the board's path (3: 89 poses, 1: 265)")
+      ->check(CLI::Range(1, 100000));
+  CLI11_PARSE(app, argc, argv);
 
   std::printf(
       "seed  poses  render+detect s  calibrate s  RMS px  outliers  focal %%  pp px  rot deg  "

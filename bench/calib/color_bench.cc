@@ -13,42 +13,26 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
 #include <string>
+
+#include <CLI/CLI.hpp>
 
 #include "calib/color.h"
 #include "core/memory.h"
 #include "simulators/studio_sim.h"
 
-namespace {
-
-int Usage(const char* why) {
-  std::fprintf(stderr,
-               "%s\nusage: color_bench [--seeds N] [--first-seed S] [--cameras C] "
-               "[--frame-step K]\n",
-               why);
-  return 2;
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   ensemble::RetainFreedMemory();  // as the ensemble binary does: see core/memory.h
   using namespace ensemble;
   int seeds = 10, first_seed = 1, cameras = 16, frame_step = 2;
-  for (int i = 1; i < argc; ++i) {
-    int* target = std::strcmp(argv[i], "--seeds") == 0        ? &seeds
-                  : std::strcmp(argv[i], "--first-seed") == 0 ? &first_seed
-                  : std::strcmp(argv[i], "--cameras") == 0    ? &cameras
-                  : std::strcmp(argv[i], "--frame-step") == 0 ? &frame_step
-                                                              : nullptr;
-    if (target == nullptr) return Usage((std::string("unknown option ") + argv[i]).c_str());
-    if (i + 1 >= argc) return Usage((std::string(argv[i]) + " needs a value").c_str());
-    *target = std::atoi(argv[++i]);
-  }
-  if (seeds < 1 || first_seed < 0 || cameras < 2 || frame_step < 1)
-    return Usage("--seeds and --frame-step must be at least 1, --cameras at least 2");
+  CLI::App app("color_bench: see the comment at the top of bench/calib/color_bench.cc");
+  app.add_option("--seeds", seeds, "studios (seeds) to correct")->check(CLI::Range(1, 100000));
+  app.add_option("--first-seed", first_seed, "the first seed")->check(CLI::Range(0, 100000));
+  app.add_option("--cameras", cameras, "cameras on the ring")->check(CLI::Range(2, 100000));
+  app.add_option("--frame-step", frame_step, "every K-th frame of the chart's turn")
+      ->check(CLI::Range(1, 100000));
+  CLI11_PARSE(app, argc, argv);
 
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "ensemble-color-bench";
   std::printf(
