@@ -193,6 +193,20 @@ Result<std::shared_ptr<const Textures>> LoadTextures() {
   return std::shared_ptr<const Textures>(std::move(textures));
 }
 
+SimOptions ColorChartTakeOptions(int cameras, std::uint32_t seed) {
+  SimOptions options;
+  options.scenario = "colorchart";
+  options.color_variation = true;
+  options.seed = seed;
+  options.rig.camera_count = cameras;
+  options.rig.width_px = 800;
+  options.rig.height_px = 600;
+  options.rig.vertical_fov_deg = 32;
+  options.rig.look_at_in_world = Eigen::Vector3d(0, 0, 1.4);
+  options.write_silhouettes = options.write_occupancy = options.write_meshes = false;
+  return options;
+}
+
 std::vector<ColorResponse> DrawColorResponses(int camera_count, std::uint32_t seed, bool vary) {
   std::vector<ColorResponse> responses(camera_count);
   if (!vary) return responses;

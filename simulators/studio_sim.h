@@ -77,6 +77,12 @@ struct SimOptions {
   Status Validate() const;
 };
 
+// A light take of the colorchart scene for colour-calibration tests and benches: `cameras` on
+// the ring with the per-camera responses of `seed`, at half the studio's resolution with half
+// its field of view, centred on the chart's height (the chart is as many pixels wide as in the
+// full studio, at a quarter of the cost); no silhouettes, occupancy or meshes.
+SimOptions ColorChartTakeOptions(int cameras, std::uint32_t seed);
+
 // Draws the takes of a run: one joint take, one single actor, or two separate takes whose
 // offsets come from `seed` (translation up to ±1.5 m per axis while the actor stays within
 // 1.7 m of the centre, any rotation, time offset ±1 s, stretch ±15 %).

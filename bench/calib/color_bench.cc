@@ -6,9 +6,8 @@
 //
 //   color_bench [--seeds N] [--first-seed S] [--cameras C] [--frame-step K]
 //
-// Defaults: 10 seeds from 1, 16 cameras, every 2nd frame of the chart's turn (50 frames). Half
-// the studio's resolution with half its field of view, as color_test renders it: the chart is as
-// many pixels wide as in the full studio at a quarter of the cost.
+// Defaults: 10 seeds from 1, 16 cameras, every 2nd frame of the chart's turn (50 frames), on the
+// light chart take color_test renders (sim::ColorChartTakeOptions).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -41,17 +40,8 @@ int main(int argc, char** argv) {
   int starts_at_8 = 0, ends_within_2 = 0, all_seen = 0;
   for (int seed = first_seed; seed < first_seed + seeds; ++seed) {
     std::filesystem::remove_all(dir);
-    sim::SimOptions options;
-    options.scenario = "colorchart";
-    options.color_variation = true;
-    options.seed = static_cast<std::uint32_t>(seed);
+    sim::SimOptions options = sim::ColorChartTakeOptions(cameras, static_cast<std::uint32_t>(seed));
     options.frame_step = frame_step;
-    options.rig.camera_count = cameras;
-    options.rig.width_px = 800;
-    options.rig.height_px = 600;
-    options.rig.vertical_fov_deg = 32;
-    options.rig.look_at_in_world = Eigen::Vector3d(0, 0, 1.4);
-    options.write_silhouettes = options.write_occupancy = options.write_meshes = false;
     auto t0 = std::chrono::steady_clock::now();
     if (auto r = sim::RenderTakes(options, dir.string(), nullptr); !r.ok())
       return std::fprintf(stderr, "%s\n", r.status().ToString().c_str()), 1;

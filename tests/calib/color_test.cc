@@ -229,21 +229,10 @@ TEST(ColorCalibOptions, RefuseNonsense) {
 
 // ---- Rendered takes -----------------------------------------------------------------------
 
-// A colorchart take from the first `frames` frames on a ring of `cameras`. Half the sim's
-// resolution with half its field of view keeps the chart as many pixels wide as in the full
-// studio at a quarter of the cost; the view is centred on the chart's height.
+// A colorchart take from the first `frames` frames on a ring of `cameras`.
 void RenderChartTake(const std::string& dir, int cameras, int frames, std::uint32_t seed) {
-  sim::SimOptions options;
-  options.scenario = "colorchart";
-  options.color_variation = true;
-  options.seed = seed;
+  sim::SimOptions options = sim::ColorChartTakeOptions(cameras, seed);
   options.frames = frames;
-  options.rig.camera_count = cameras;
-  options.rig.width_px = 800;
-  options.rig.height_px = 600;
-  options.rig.vertical_fov_deg = 32;
-  options.rig.look_at_in_world = Eigen::Vector3d(0, 0, 1.4);
-  options.write_silhouettes = options.write_occupancy = options.write_meshes = false;
   const auto rendered = sim::RenderTakes(options, dir, nullptr);
   ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
 }
