@@ -18,7 +18,7 @@ namespace {
 // margin around the markers. A window that reaches the markers' edges is pulled towards them:
 // face on, the pulls of the two markers at a corner cancel, but in a foreshortened view they do
 // not, and the bias is the same in every view of a camera. It made the bundle adjustment's errors
-// 2.2 times the σ it reported (docs/decisions.md, "ChArUco corners").
+// 1.4–2.6 times the σ it reported (docs/decisions.md, "ChArUco corners").
 void RefineCorners(const cv::Mat& gray8, double last_fraction, std::vector<cv::Point2f>* corners) {
   for (std::size_t k = 0; k < corners->size(); ++k) {
     double nearest = 1e9;
