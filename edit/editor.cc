@@ -270,6 +270,8 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
     KeySegmentSpec ks = s.constraints;
     ENSEMBLE_ASSIGN_OR_RETURN(ks.interest_a, Resolve(s.interest_a, a, where + " interest_A"));
     ENSEMBLE_ASSIGN_OR_RETURN(ks.interest_b, Resolve(s.interest_b, b, where + " interest_B"));
+    ENSEMBLE_ASSIGN_OR_RETURN(ks.visible_a, Resolve(s.visible_a, a, where + " visible_A"));
+    ENSEMBLE_ASSIGN_OR_RETURN(ks.visible_b, Resolve(s.visible_b, b, where + " visible_B"));
     ks.never_touch.clear();
     for (std::size_t n = 0; n < s.never_touch.size(); ++n) {
       const std::string w = where + " never_touch[" + std::to_string(n) + "]";
@@ -312,7 +314,10 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
                              (at_baseline.satisfied ? "satisfied" : at_baseline.failed) +
                              ". Widen its search ranges or loosen its tolerances");
     }
-    for (const auto& index : found.accepted) choices[k].accepted.push_back(s.search.At(index));
+    for (const auto& index : found.accepted) {
+      choices[k].accepted.push_back(s.search.At(index));
+      choices[k].gaze_misfit.push_back(c.GazeMisfit(choices[k].accepted.back()));
+    }
     report("search", static_cast<int>(k + 1), static_cast<int>(keys));
   }
   result.seconds_search = SecondsSince(start);
@@ -324,6 +329,7 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
   inter.lambda = spec.weights.lambda;
   inter.heading_step_deg = spec.weights.heading_step_deg;
   inter.prior = spec.weights.prior;
+  inter.gaze = spec.weights.gaze;
   ENSEMBLE_ASSIGN_OR_RETURN(InterKeySolution solution, SolveInterKey(choices, inter));
   // Per key segment and actor, the edit applied to the baseline (constant over the segment).
   std::vector<FloorTransform> edit_a(keys), edit_b(keys);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <tuple>
 
@@ -11,20 +12,43 @@ namespace ensemble::edit {
 
 namespace {
 
-std::vector<std::vector<Eigen::Vector3f>> CentresPerFrame(
-    const std::vector<OccupancyGrid>& frames) {
+Result<std::vector<std::vector<Eigen::Vector3f>>> CentresPerFrame(
+    const std::vector<OccupancyGrid>& frames, const InterestVolume& interest,
+    const std::string& what) {
+  ENSEMBLE_RETURN_IF_ERROR(interest.Validate());
   std::vector<std::vector<Eigen::Vector3f>> out(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    const VoxelGridSpec& g = frames[f].grid;
-    out[f].reserve(frames[f].occupied.size());
+    const OccupancyGrid& occ = frames[f];
+    const VoxelGridSpec& g = occ.grid;
+    if (!interest.part_labels.empty() && occ.labels.size() != occ.occupied.size()) {
+      return InvalidArgument(what + " names parts, but frame " + std::to_string(f) +
+                             " has no part labels");
+    }
+    out[f].reserve(occ.occupied.size());
     // From the top down (linear order runs up z): a gazing cone from eye height finds the other's
     // body within a few thousand centres instead of after the legs (tens of thousands at 1 cm).
-    for (auto it = frames[f].occupied.rbegin(); it != frames[f].occupied.rend(); ++it) {
-      const auto [i, j, k] = g.Unlinear(*it);
-      out[f].push_back(g.Centre(i, j, k).cast<float>());
+    for (std::size_t n = occ.occupied.size(); n-- > 0;) {
+      if (!interest.part_labels.empty() && !interest.part_labels.contains(occ.labels[n])) continue;
+      const auto [i, j, k] = g.Unlinear(occ.occupied[n]);
+      const Eigen::Vector3d centre = g.Centre(i, j, k);
+      if (interest.box_in_world && !interest.box_in_world->contains(centre)) continue;
+      out[f].push_back(centre.cast<float>());
+    }
+    if (out[f].empty()) {
+      return InvalidArgument(what + " is empty at frame " + std::to_string(f) +
+                             ": no voxel lies in it, so it cannot be seen");
     }
   }
   return out;
+}
+
+// The floor-plane angle from `from` to `to` against the direction `axis` (rad, wrapped), or
+// nothing when either is vertical.
+std::optional<double> BearingError(const Eigen::Vector3d& axis, const Eigen::Vector3d& from,
+                                   const Eigen::Vector3d& to) {
+  const Eigen::Vector2d d = (to - from).head<2>(), a = axis.head<2>();
+  if (d.squaredNorm() < 1e-12 || a.squaredNorm() < 1e-12) return std::nullopt;
+  return WrapAngle(std::atan2(d.y(), d.x()) - std::atan2(a.y(), a.x()));
 }
 
 Result<ActionHistoryVolume> NonEmptyAhv(const std::vector<OccupancyGrid>& frames,
@@ -73,9 +97,6 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
       (a.gaze.size() != a.occupancy.size() || b.gaze.size() != b.occupancy.size())) {
     return InvalidArgument("mutual visibility needs a gazing cone for every frame of both actors");
   }
-  for (const std::vector<GazeCone>* cones : {&a.gaze, &b.gaze}) {
-    for (const GazeCone& cone : *cones) ENSEMBLE_RETURN_IF_ERROR(cone.Validate());
-  }
   KeySegmentConstraints k;
   k.spec_ = spec;
   ENSEMBLE_ASSIGN_OR_RETURN(k.body_a_, NonEmptyAhv(a.occupancy, {}, "A's body"));
@@ -94,9 +115,18 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
   }
   k.gaze_a_ = a.gaze;
   k.gaze_b_ = b.gaze;
+  for (std::vector<GazeCone>* cones : {&k.gaze_a_, &k.gaze_b_}) {
+    for (GazeCone& cone : *cones) {
+      cone.aperture_deg = spec.cone_aperture_deg;
+      cone.height_m = spec.cone_height_m;
+      ENSEMBLE_RETURN_IF_ERROR(cone.Validate());
+    }
+  }
   if (spec.mutual_visibility) {
-    k.body_centres_a_ = CentresPerFrame(a.occupancy);
-    k.body_centres_b_ = CentresPerFrame(b.occupancy);
+    ENSEMBLE_ASSIGN_OR_RETURN(k.body_centres_a_,
+                              CentresPerFrame(a.occupancy, spec.visible_a, "what B must see of A"));
+    ENSEMBLE_ASSIGN_OR_RETURN(k.body_centres_b_,
+                              CentresPerFrame(b.occupancy, spec.visible_b, "what A must see of B"));
   }
   // Facing: the mean gaze when there is one, else the body's principal direction is unknown and
   // facing is taken as +x (placements then measure angles from it).
@@ -148,6 +178,26 @@ PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement)
   }
   v.satisfied = true;
   return v;
+}
+
+double KeySegmentConstraints::GazeMisfit(const RelativePlacement& placement) const {
+  if (gaze_a_.empty() || gaze_b_.empty()) return 0;
+  const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
+  double sum = 0;
+  int count = 0;
+  for (std::size_t f = 0; f < gaze_a_.size() && f < gaze_b_.size(); ++f) {
+    // B's eyes taken into A's world; A's taken into B's take for B's gaze, which is the same.
+    const Eigen::Vector3d b_eyes = t.Apply(gaze_b_[f].apex_in_world);
+    const Eigen::Vector3d a_eyes_in_b = t.Inverse().Apply(gaze_a_[f].apex_in_world);
+    for (const auto& e :
+         {BearingError(gaze_a_[f].axis_in_world, gaze_a_[f].apex_in_world, b_eyes),
+          BearingError(gaze_b_[f].axis_in_world, gaze_b_[f].apex_in_world, a_eyes_in_b)}) {
+      if (!e) continue;
+      sum += *e * *e;
+      ++count;
+    }
+  }
+  return count == 0 ? 0 : 2 * sum / count;
 }
 
 }  // namespace ensemble::edit

@@ -31,7 +31,12 @@ struct KeySegmentSpec {
   InterestVolume interest_a, interest_b;  // the parts whose actions make the interaction
   // Pairs of A's and B's interest volumes that must never touch (fidelity).
   std::vector<std::pair<InterestVolume, InterestVolume>> never_touch;
+  // Mutual visibility (Eq. 24): at every frame each actor's gazing cone holds part of the
+  // other's `visible_*` (what of A B must see, what of B A must see; the body when empty), the
+  // cones built with this aperture and height (Section 2.1.3).
   bool mutual_visibility = true;
+  InterestVolume visible_a, visible_b;
+  double cone_aperture_deg = 60.0, cone_height_m = 5.0;
   InteractionTolerances tolerances;
 };
 
@@ -55,6 +60,12 @@ class KeySegmentConstraints {
   // visibility, then fidelity.
   PlacementVerdict Test(const RelativePlacement& placement) const;
 
+  // How far each actor's gaze turns from the other at `placement`: the mean over frames of the
+  // squared floor-plane angles (rad²) between A's gaze and the line from A's eyes to B's, plus
+  // the same for B. 0 without gaze. Not a constraint: it ranks accepted placements, since actors
+  // who look at each other were captured looking where the other stood.
+  double GazeMisfit(const RelativePlacement& placement) const;
+
  private:
   KeySegmentConstraints() = default;
 
@@ -62,7 +73,7 @@ class KeySegmentConstraints {
   ActionHistoryVolume body_a_, body_b_, part_a_, part_b_;
   std::vector<std::pair<ActionHistoryVolume, ActionHistoryVolume>> never_touch_;
   std::vector<GazeCone> gaze_a_, gaze_b_;
-  // Per frame, the body's voxel centres (for the visibility test).
+  // Per frame, the visible volume's voxel centres (for the visibility test).
   std::vector<std::vector<Eigen::Vector3f>> body_centres_a_, body_centres_b_;
   FloorPose pose_a_, pose_b_;
 };

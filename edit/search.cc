@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
-#include <unordered_map>
 
 namespace ensemble::edit {
 
@@ -68,49 +67,53 @@ SearchResult SearchCoarseToFine(const PlacementSpace& space, const PlacementTest
   SearchResult r;
   const std::array<int, 3> n{space.distance_m.Count(), space.theta_a_rad.Count(),
                              space.theta_b_rad.Count()};
-  std::unordered_map<std::int64_t, bool> verdicts;  // every sample tested so far
+  enum Verdict : std::uint8_t { kUntested, kRejected, kAccepted };
+  std::vector<std::uint8_t> verdicts(static_cast<std::size_t>(n[0]) * n[1] * n[2], kUntested);
   r.tests_per_level.assign(static_cast<std::size_t>(space.levels), 0);
-  auto verdict = [&](const std::array<int, 3>& i, int level) {
-    const auto [it, inserted] = verdicts.try_emplace(Key(i, n), false);
-    if (inserted) {
-      ++r.tests_run;
-      ++r.tests_per_level[static_cast<std::size_t>(level - 1)];
-      it->second = test(space.At(i));
+  // Tests `i` unless it was, and says whether it is newly accepted.
+  auto newly_accepted = [&](const std::array<int, 3>& i, int level) {
+    std::uint8_t& v = verdicts[static_cast<std::size_t>(Key(i, n))];
+    if (v != kUntested) return false;
+    ++r.tests_run;
+    ++r.tests_per_level[static_cast<std::size_t>(level - 1)];
+    v = test(space.At(i)) ? kAccepted : kRejected;
+    return v == kAccepted;
+  };
+  // The level's lattice neighbours of `a` (26, fewer at the edges).
+  auto for_neighbours = [&](const std::array<int, 3>& a, int step, auto&& visit) {
+    for (int di = -step; di <= step; di += step) {
+      for (int dj = -step; dj <= step; dj += step) {
+        for (int dk = -step; dk <= step; dk += step) {
+          const std::array<int, 3> b{a[0] + di, a[1] + dj, a[2] + dk};
+          if (b == a) continue;
+          bool inside = true;
+          for (int d = 0; d < 3; ++d) inside &= b[d] >= 0 && b[d] < n[d];
+          if (inside) visit(b);
+        }
+      }
     }
-    return it->second;
   };
   std::vector<std::array<int, 3>> accepted;
   const int top_step = 1 << (space.levels - 1);
   for (int i = 0; i < n[0]; i += top_step) {
     for (int j = 0; j < n[1]; j += top_step) {
       for (int k = 0; k < n[2]; k += top_step) {
-        if (verdict({i, j, k}, space.levels)) accepted.push_back({i, j, k});
+        if (newly_accepted({i, j, k}, space.levels)) accepted.push_back({i, j, k});
       }
     }
   }
   for (int level = space.levels - 1; level >= 1; --level) {
-    const int step = 1 << (level - 1), reach = 2 * step;  // the coarser level's step
-    std::vector<char> candidate(static_cast<std::size_t>(n[0]) * n[1] * n[2], 0);
-    std::vector<std::array<int, 3>> next;
-    for (const auto& a : accepted) {
-      std::array<int, 3> lo, hi;
-      for (int d = 0; d < 3; ++d) {
-        // The level's lattice points within `reach` of the accepted sample.
-        lo[d] = a[d] - reach <= 0 ? 0 : (a[d] - reach + step - 1) / step * step;
-        hi[d] = std::min(n[d] - 1, a[d] + reach);
-      }
-      for (int i = lo[0]; i <= hi[0]; i += step) {
-        for (int j = lo[1]; j <= hi[1]; j += step) {
-          for (int k = lo[2]; k <= hi[2]; k += step) {
-            char& c = candidate[static_cast<std::size_t>(Key({i, j, k}, n))];
-            if (c) continue;
-            c = 1;
-            if (verdict({i, j, k}, level)) next.push_back({i, j, k});
-          }
-        }
-      }
+    const int step = 1 << (level - 1);
+    // The coarser level's accepted samples lie on this lattice too: test their neighbours, then
+    // grow from every sample accepted until no neighbour of one is.
+    std::vector<std::array<int, 3>> frontier = accepted;
+    for (std::size_t next = 0; next < frontier.size(); ++next) {
+      const std::array<int, 3> a = frontier[next];
+      for_neighbours(a, step, [&](const std::array<int, 3>& b) {
+        if (newly_accepted(b, level)) frontier.push_back(b);
+      });
     }
-    accepted = std::move(next);
+    accepted = std::move(frontier);
   }
   std::sort(accepted.begin(), accepted.end());
   r.accepted = std::move(accepted);

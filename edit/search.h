@@ -3,10 +3,13 @@
 //
 // The finest lattice samples each parameter from its minimum in steps of its resolution up to its
 // maximum: sample index (i, j, k). Level n (1 = finest, N = coarsest) keeps the indices that are
-// multiples of 2^(n−1) on every axis. Coarse to fine tests every sample of level N, then at each
-// finer level only the samples within one step of the coarser level (2^n finest steps, Chebyshev
-// in index units) of a sample accepted there; a sample is never tested twice. It finds what the
-// exhaustive search finds wherever the accepted region is no thinner than the coarsest step.
+// multiples of 2^(n−1) on every axis. Coarse to fine tests every sample of level N; at each finer
+// level it tests the level's lattice neighbours (26, one step of that level away) of every
+// sample accepted at the coarser level, then of every sample it accepts, until no untested
+// neighbour of an accepted sample is left. A sample is never tested twice. It finds what the
+// exhaustive search finds within every region of accepted samples (connected through
+// neighbours) that a coarser accepted sample lies in or next to: all of it, unless a region
+// slips between the coarsest samples.
 #pragma once
 
 #include <array>

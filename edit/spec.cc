@@ -203,6 +203,7 @@ void ReadWeights(yaml::Document& doc, yaml::MapReader& top, EditWeights* w) {
   reader.Optional("r_k_rad_per_frame", &w->r_k_rad_per_frame, "a number of radians per frame");
   reader.Optional("heading_step_deg", &w->heading_step_deg, "a number of degrees");
   reader.Optional("prior", &w->prior, "a number (per square metre)");
+  reader.Optional("gaze", &w->gaze, "a number (per square radian)");
   reader.Finish();
   if (reader.valid()) {
     if (Status s = w->Validate(); !s.ok()) doc.AddErrorAt("weights", "weights: " + s.message());
@@ -391,6 +392,24 @@ SegmentRead ReadSegment(yaml::Document& doc, const YAML::Node& node, int index,
     }
   }
   reader.Optional("mutual_visibility", &s.edit.constraints.mutual_visibility, "true or false");
+  for (const char* key : {"visible_A", "visible_B"}) {
+    if (const auto n = reader.Child(key)) {
+      ReadInterest(doc, *n, reader.PathOf(key), s.label,
+                   key[8] == 'A' ? &s.edit.visible_a : &s.edit.visible_b);
+    }
+  }
+  if (const auto n = reader.Child("gaze_cone")) {
+    yaml::MapReader cone(doc, *n, reader.PathOf("gaze_cone"));
+    KeySegmentSpec& c = s.edit.constraints;
+    cone.Optional("aperture_deg", &c.cone_aperture_deg, "a number of degrees (full aperture)");
+    cone.Optional("height_m", &c.cone_height_m, "a number of metres");
+    cone.Finish();
+    if (cone.valid() && !(c.cone_aperture_deg > 0 && c.cone_aperture_deg < 180 &&
+                          c.cone_height_m > 0 && std::isfinite(c.cone_height_m))) {
+      doc.AddErrorAt(reader.PathOf("gaze_cone"),
+                     s.label + ": gaze_cone needs 0 < aperture_deg < 180 and height_m > 0");
+    }
+  }
   if (const auto n = reader.Child("tolerances")) {
     ReadTolerances(doc, *n, reader.PathOf("tolerances"), s.label, &s.edit.constraints.tolerances);
   }
@@ -437,7 +456,7 @@ void CheckOrder(yaml::Document& doc, const std::vector<SegmentRead>& segments) {
 
 Status EditWeights::Validate() const {
   const std::pair<double, const char*> non_negative[] = {
-      {lambda, "lambda"}, {delta, "delta"}, {alpha, "alpha"}, {prior, "prior"}};
+      {lambda, "lambda"}, {delta, "delta"}, {alpha, "alpha"}, {prior, "prior"}, {gaze, "gaze"}};
   for (const auto& [value, name] : non_negative) {
     if (!(std::isfinite(value) && value >= 0)) {
       return InvalidArgument(std::string(name) + " must be a finite number >= 0, got " +

@@ -12,7 +12,7 @@
 //     theta_b_deg: [-30, 30, 2]
 //     levels: 3
 //   weights: {lambda: 1, delta: 0.5, alpha: 100, v_k_m_per_frame: 0.02,
-//             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1}
+//             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1, gaze: 10}
 //   key_segments:
 //     - name: handshake
 //       type: "0&0b"                 # or its alias (touch; contact is 0&0a), "0&+" when B acts
@@ -24,6 +24,9 @@
 //         - A: {parts_except: [right_hand, right_forearm, right_upper_arm]}
 //           B: {parts_except: [right_hand, right_forearm, right_upper_arm]}
 //       mutual_visibility: true
+//       visible_A: {parts: [head]}   # optional: what of A B's gaze must hold (default the body)
+//       visible_B: {parts: [head]}   # and of B A's
+//       gaze_cone: {aperture_deg: 60, height_m: 5}   # optional, these by default
 //       tolerances: {same_time_frames: 1, contact_voxels: 1, pairs: spatial,
 //                    augmented_no_contact: false}
 //       search: {...}                # optional: overrides the defaults above
@@ -78,10 +81,11 @@ struct InterestByName {
 struct KeySegmentEdit {
   std::string name;
   TakeFrames frames_a, frames_b;
-  // type, b_first, mutual_visibility and tolerances; the interest volumes are resolved from
-  // the names below.
+  // type, b_first, mutual visibility and tolerances; the interest and visible volumes are
+  // resolved from the names below.
   KeySegmentSpec constraints;
   InterestByName interest_a, interest_b;
+  InterestByName visible_a, visible_b;  // for mutual visibility; the body by default
   std::vector<std::pair<InterestByName, InterestByName>> never_touch;
   PlacementSpace search;
 };
@@ -94,9 +98,11 @@ struct EditWeights {
   double v_k_m_per_frame = 0.02;    // Eq. 34: speeds above it keep their acceleration only
   double r_k_rad_per_frame = 0.02;  // Eq. 35
   double heading_step_deg = 1;      // the pair headings the dynamic programme tries
-  // Pull towards the baseline's relative position (m⁻², against Eq. 26's terms): Eq. 26 does
-  // not choose among a key segment's accepted samples when it has no neighbour.
+  // Eq. 26 does not choose among a key segment's accepted samples when it has no neighbour. Two
+  // terms do (edit/inter_key.h): the gaze misfit (rad⁻²: each actor's gaze against the line to
+  // the other's eyes), and a pull towards the baseline's relative position (m⁻²).
   double prior = 0.1;
+  double gaze = 10.0;
 
   Status Validate() const;
 };

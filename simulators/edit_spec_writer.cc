@@ -116,7 +116,12 @@ Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<Tak
     out << "    never_touch:  # every part but the interacting arm\n";
     out << "      - A: {parts_except: " << Names(InteractingArm(k.part_a)) << "}\n";
     out << "        B: {parts_except: " << Names(InteractingArm(k.part_b)) << "}\n";
-    out << "    mutual_visibility: true\n";
+    // The actors look each other in the face (scenario.cc): the gaze must hold the other's head,
+    // in a cone of 20° (the truth's gaze is exact; a 60° cone on the body leaves ±35° open).
+    out << "    mutual_visibility: true\n"
+           "    visible_A: {parts: [head]}\n"
+           "    visible_B: {parts: [head]}\n"
+           "    gaze_cone: {aperture_deg: 20}\n";
     if (k.type != "0&0a" && k.type != "0&0b") {
       // Only pairs that meet at one frame; strikes ease to a stop within a voxel for the last
       // 4-5 frames (edit/README.md).

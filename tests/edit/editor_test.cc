@@ -28,9 +28,10 @@ const auto* const kRemoveTakes = ::testing::AddGlobalTestEnvironment(new RemoveT
 class EditScenario : public ::testing::TestWithParam<std::string> {};
 
 // Every scenario and seed: the truth satisfies every constraint; from a baseline 0.2 m and 10°
-// off, every key segment's constraints hold in the output and the dynamics are kept (within the
-// paper's Table 4 figures); a baseline 0.3 m off violates some constraint. How near the choice
-// comes to the truth, and baselines turned 20°, are measured by bench/edit/edit_bench.
+// off, every key segment's constraints hold in the output, the chosen facings come within two
+// finest steps of the truth's and the dynamics are kept (within the paper's Table 4 figures);
+// baselines 0.3 m or 20° off violate some constraint. How near the chosen distance comes to the
+// truth is measured by bench/edit/edit_bench.
 TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
   const std::string scenario = GetParam();
   for (std::uint32_t seed : {1u, 2u, 3u}) {
@@ -53,11 +54,25 @@ TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
       EXPECT_LT(std::abs(m->avg_dotv), 2.0) << "mm/frame";
       EXPECT_LT(m->avg_dorv, 0.25) << "deg/frame";
     }
-    const auto off = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.3, 0)), baseline_only);
-    ASSERT_TRUE(off.ok()) << off.status().ToString();
-    bool violated = false;
-    for (const KeySegmentOutcome& k : off->key_segments) violated |= !k.baseline_satisfied;
-    EXPECT_TRUE(violated) << "a baseline 0.3 m off the truth satisfies every constraint";
+    for (std::size_t k = 0; k < edited->key_segments.size(); ++k) {
+      // The gaze misfit decides the facings: they come within two finest steps of the truth's.
+      const RelativePlacement& got = edited->key_segments[k].chosen;
+      const RelativePlacement& want = truth->key_segments[k].baseline;
+      const PlacementSpace& space = at_truth.key_segments[k].search;
+      EXPECT_LE(std::abs(WrapAngle(got.theta_a_rad - want.theta_a_rad)), 2 * space.theta_a_rad.step)
+          << edited->key_segments[k].name << " chose " << Text(got) << ", truth " << Text(want);
+      EXPECT_LE(std::abs(WrapAngle(got.theta_b_rad - want.theta_b_rad)), 2 * space.theta_b_rad.step)
+          << edited->key_segments[k].name << " chose " << Text(got) << ", truth " << Text(want);
+    }
+    for (const auto& [shift_m, yaw_deg] : {std::pair{0.3, 0.0}, std::pair{0.0, 20.0}}) {
+      const auto off =
+          RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, shift_m, yaw_deg)), baseline_only);
+      ASSERT_TRUE(off.ok()) << off.status().ToString();
+      bool violated = false;
+      for (const KeySegmentOutcome& k : off->key_segments) violated |= !k.baseline_satisfied;
+      EXPECT_TRUE(violated) << "a baseline " << shift_m << " m and " << yaw_deg
+                            << "° off the truth satisfies every constraint";
+    }
   }
 }
 

@@ -46,6 +46,15 @@ TEST_P(SeparateTakes, TheTruePlacementSatisfiesEveryConstraintAndAFarOneDoesNot)
   turned.theta_a_rad += 1.6;  // B beside A, out of A's sight
   const PlacementVerdict unseen = k.Test(turned);
   EXPECT_FALSE(unseen.satisfied);
+
+  // The actors look each other in the face, so the gaze misfit vanishes at the truth. Turning B
+  // by 0.1 rad about its root turns its gaze 0.1 rad, and its eyes, ahead of the root, move
+  // the other way across A's: 0.01 rad² and more (0.019 on the handshake).
+  EXPECT_LT(k.GazeMisfit(truth), 1e-4);
+  RelativePlacement looks_away = truth;
+  looks_away.theta_b_rad += 0.1;
+  EXPECT_GT(k.GazeMisfit(looks_away), 0.009);
+  EXPECT_LT(k.GazeMisfit(looks_away), 0.04);
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryKeySegment, SeparateTakes,

@@ -93,6 +93,11 @@ inline SeparateSegment Capture(const std::string& scenario_name, std::size_t ind
   rest_a.part_labels = AllBut(ArmOf(key.part_a));
   rest_b.part_labels = AllBut(ArmOf(key.part_b));
   s.spec.never_touch.emplace_back(rest_a, rest_b);
+  // As the simulator's edit spec asks (simulators/edit_spec_writer.cc): each sees the other's
+  // head in a 20° cone.
+  s.spec.visible_a.part_labels = {static_cast<std::uint8_t>(sim::BodyPart::kHead)};
+  s.spec.visible_b = s.spec.visible_a;
+  s.spec.cone_aperture_deg = 20;
   // World from A's take, then B's take from the world: W_A W_B⁻¹ is a turn about B's
   // translation followed by the move from it to A's.
   const sim::CaptureOffset& oa = plans[0].offsets[0];

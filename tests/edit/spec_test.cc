@@ -89,7 +89,7 @@ search:
   theta_b_deg: [-20, 20, 4]
   levels: 4
 weights: {lambda: 2, delta: 0.25, alpha: 50, v_k_m_per_frame: 0.03, r_k_rad_per_frame: 0.01,
-          heading_step_deg: 2, prior: 0}
+          heading_step_deg: 2, prior: 0, gaze: 3}
 key_segments:
   - name: handshake
     type: "0&0b"
@@ -101,6 +101,9 @@ key_segments:
       - A: {parts_except: [right_hand, right_forearm, right_upper_arm]}
         B: {}
     mutual_visibility: false
+    visible_A: {parts: [head]}
+    visible_B: {parts_except: [left_hand]}
+    gaze_cone: {aperture_deg: 25, height_m: 3}
     tolerances: {same_time_frames: 3, contact_voxels: 2, pairs: simultaneous,
                  augmented_no_contact: true}
     search: {theta_a_deg: [-10, 10, 1], levels: 2}
@@ -130,6 +133,7 @@ key_segments:
   EXPECT_EQ(spec.baseline_b.pivot_on_floor, Eigen::Vector2d(1, 2));
 
   EXPECT_EQ(spec.weights.lambda, 2);
+  EXPECT_EQ(spec.weights.gaze, 3);
   EXPECT_EQ(spec.weights.delta, 0.25);
   EXPECT_EQ(spec.weights.alpha, 50);
   EXPECT_EQ(spec.weights.v_k_m_per_frame, 0.03);
@@ -155,6 +159,10 @@ key_segments:
               ElementsAre("right_hand", "right_forearm", "right_upper_arm"));
   EXPECT_TRUE(k0.never_touch[0].second.IsBody());
   EXPECT_FALSE(k0.constraints.mutual_visibility);
+  EXPECT_THAT(k0.visible_a.parts, ElementsAre("head"));
+  EXPECT_THAT(k0.visible_b.parts_except, ElementsAre("left_hand"));
+  EXPECT_EQ(k0.constraints.cone_aperture_deg, 25);
+  EXPECT_EQ(k0.constraints.cone_height_m, 3);
   EXPECT_EQ(k0.constraints.tolerances.same_time_frames, 3);
   EXPECT_EQ(k0.constraints.tolerances.contact_voxels, 2);
   EXPECT_EQ(k0.constraints.tolerances.pairs, ContactPairs::kSimultaneous);
@@ -178,6 +186,10 @@ key_segments:
   EXPECT_TRUE(k1.interest_b.IsBody());
   EXPECT_TRUE(k1.never_touch.empty());
   EXPECT_TRUE(k1.constraints.mutual_visibility);
+  EXPECT_TRUE(k1.visible_a.IsBody());
+  EXPECT_TRUE(k1.visible_b.IsBody());
+  EXPECT_EQ(k1.constraints.cone_aperture_deg, 60);
+  EXPECT_EQ(k1.constraints.cone_height_m, 5);
   EXPECT_EQ(k1.constraints.tolerances.same_time_frames, 1);
   EXPECT_EQ(k1.constraints.tolerances.contact_voxels, 1);
   EXPECT_EQ(k1.constraints.tolerances.pairs, ContactPairs::kSpatial);
@@ -348,6 +360,14 @@ key_segments:
   EXPECT_THAT(Errors(kTakes + "key_segments: []\n"),
               HasSubstr("'key_segments' must be a non-empty list"));
   EXPECT_THAT(Errors(""), HasSubstr("the edit spec is empty"));
+}
+
+TEST(EditSpec, AGazeConeOfNoApertureOrHeightIsAnError) {
+  const std::string text = kTakes + R"(key_segments:
+  - {type: contact, frames_A: [0, 1], frames_B: [0, 1], gaze_cone: {aperture_deg: 180}}
+)";
+  EXPECT_TRUE(HasError(Errors(text), text, "gaze_cone",
+                       "gaze_cone needs 0 < aperture_deg < 180 and height_m > 0"));
 }
 
 TEST(EditSpec, InvalidWeightsAreErrors) {
