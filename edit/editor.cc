@@ -279,6 +279,13 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
       ENSEMBLE_ASSIGN_OR_RETURN(InterestVolume vb, Resolve(s.never_touch[n].second, b, w + ".B"));
       ks.never_touch.emplace_back(std::move(va), std::move(vb));
     }
+    // A take's contact frame becomes the first aligned frame that shows it or a later one.
+    for (const auto& [frame, aligned] : {std::pair{s.contact_frame_a, &key_frames[k].a},
+                                         std::pair{s.contact_frame_b, &key_frames[k].b}}) {
+      if (frame < 0) continue;
+      const auto at = std::lower_bound(aligned->begin(), aligned->end(), frame);
+      ks.contact_frames.push_back(static_cast<int>(at - aligned->begin()));
+    }
     auto created = KeySegmentConstraints::Create(seg_a, seg_b, ks);
     if (!created.ok()) return InvalidArgument(where + ": " + created.status().message());
     constraints.push_back(std::move(*created));
@@ -316,7 +323,9 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
     }
     for (const auto& index : found.accepted) {
       choices[k].accepted.push_back(s.search.At(index));
-      choices[k].gaze_misfit.push_back(c.GazeMisfit(choices[k].accepted.back()));
+      const RelativePlacement& p = choices[k].accepted.back();
+      choices[k].misfit.push_back(spec.weights.gaze * c.GazeMisfit(p) +
+                                  spec.weights.contact_moment * c.ContactMomentMisfit(p));
     }
     report("search", static_cast<int>(k + 1), static_cast<int>(keys));
   }
@@ -329,7 +338,6 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
   inter.lambda = spec.weights.lambda;
   inter.heading_step_deg = spec.weights.heading_step_deg;
   inter.prior = spec.weights.prior;
-  inter.gaze = spec.weights.gaze;
   ENSEMBLE_ASSIGN_OR_RETURN(InterKeySolution solution, SolveInterKey(choices, inter));
   // Per key segment and actor, the edit applied to the baseline (constant over the segment).
   std::vector<FloorTransform> edit_a(keys), edit_b(keys);

@@ -22,8 +22,8 @@ Eigen::Vector2d Relative(const KeySegmentChoices& s) {
   return s.baseline_b.root_m - s.baseline_a.root_m;
 }
 
-double GazeMisfit(const KeySegmentChoices& s, std::size_t sample) {
-  return s.gaze_misfit.empty() ? 0.0 : s.gaze_misfit[sample];
+double Misfit(const KeySegmentChoices& s, std::size_t sample) {
+  return s.misfit.empty() ? 0.0 : s.misfit[sample];
 }
 
 // A DP state of one key segment: a distance and a heading, with the best sample for them.
@@ -51,7 +51,7 @@ std::vector<State> StatesOf(const KeySegmentChoices& s, const std::vector<double
         const double facing =
             FacingTerm(h - p.theta_a_rad, s.baseline_a.facing_rad) +
             FacingTerm(h + std::numbers::pi - p.theta_b_rad, s.baseline_b.facing_rad);
-        const double cost = o.lambda * facing + o.gaze * GazeMisfit(s, i);
+        const double cost = o.lambda * facing + Misfit(s, i);
         if (cost < best.unary) {
           best.unary = cost;
           best.sample = i;
@@ -78,9 +78,6 @@ Status InterKeyOptions::Validate() const {
   if (!(std::isfinite(prior) && prior >= 0))
     return InvalidArgument("the prior weight must be a finite number >= 0, not " +
                            std::to_string(prior));
-  if (!(std::isfinite(gaze) && gaze >= 0))
-    return InvalidArgument("the gaze weight must be a finite number >= 0, not " +
-                           std::to_string(gaze));
   return Status::Ok();
 }
 
@@ -93,10 +90,9 @@ Result<InterKeySolution> SolveInterKey(const std::vector<KeySegmentChoices>& seg
       return InvalidArgument("key segment " + std::to_string(i) +
                              " has no accepted placement to choose from");
     }
-    if (!segments[i].gaze_misfit.empty() &&
-        segments[i].gaze_misfit.size() != segments[i].accepted.size()) {
+    if (!segments[i].misfit.empty() && segments[i].misfit.size() != segments[i].accepted.size()) {
       return InvalidArgument("key segment " + std::to_string(i) + " has " +
-                             std::to_string(segments[i].gaze_misfit.size()) + " gaze misfits for " +
+                             std::to_string(segments[i].misfit.size()) + " misfits for " +
                              std::to_string(segments[i].accepted.size()) + " accepted placements");
     }
   }
@@ -189,7 +185,7 @@ double InterKeyCost(const std::vector<KeySegmentChoices>& segments,
     cost += options.lambda * (FacingTerm(e.edited_a.facing_rad, s.baseline_a.facing_rad) +
                               FacingTerm(e.edited_b.facing_rad, s.baseline_b.facing_rad));
     cost += options.prior * ((e.edited_b.root_m - e.edited_a.root_m) - Relative(s)).squaredNorm();
-    cost += options.gaze * GazeMisfit(s, e.sample);
+    cost += Misfit(s, e.sample);
     if (i == 0) continue;
     const KeySegmentChoices& s0 = segments[i - 1];
     const KeySegmentSolution& e0 = solution[i - 1];

@@ -14,10 +14,11 @@
 // chosen to stay nearest the baseline.
 //
 // Eq. 26 has no term that chooses among a lone key segment's accepted samples (none without a
-// neighbour, and the facing terms only fix θ_A − θ_B). Two terms of ours do: each sample's gaze
-// misfit (actors who look at each other were captured looking where the other stood), and a
-// `prior` that pulls r̄ towards the baseline's r (the editor's initial placement is their guess
-// of where the actors stood), which decides what the gaze leaves open, e.g. the distance.
+// neighbour, and the facing terms only fix θ_A − θ_B). Terms of ours do: each sample's misfit
+// (actors who look at each other were captured looking where the other stood; the parts should
+// first meet when the editor saw them meet), and a `prior` that pulls r̄ towards the baseline's
+// r (the editor's initial placement is their guess of where the actors stood), which decides
+// what the misfit leaves open.
 #pragma once
 
 #include <vector>
@@ -31,7 +32,6 @@ struct InterKeyOptions {
   double lambda = 1.0;            // facing terms against translation terms (Eq. 26)
   double heading_step_deg = 1.0;  // the pair headings tried
   double prior = 0.1;  // weight of |r̄ − r|² (m⁻², like Eq. 26's translation terms)
-  double gaze = 10.0;  // weight of each accepted sample's gaze misfit (rad⁻²)
 
   Status Validate() const;
 };
@@ -40,8 +40,9 @@ struct InterKeyOptions {
 struct KeySegmentChoices {
   FloorPose baseline_a, baseline_b;
   std::vector<RelativePlacement> accepted;
-  // Per accepted sample, KeySegmentConstraints::GazeMisfit (rad²); empty: no gaze term.
-  std::vector<double> gaze_misfit;
+  // Per accepted sample, how badly it fits what the takes show beyond the constraints (the
+  // editor's weighted gaze and contact-moment misfits, edit/key_segment.h); empty: 0.
+  std::vector<double> misfit;
 };
 
 struct KeySegmentSolution {

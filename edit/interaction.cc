@@ -240,6 +240,10 @@ Result<InteractionCheck> CheckInteraction(InteractionType type, const ActionHist
     }
   });
   check.frames_in_contact = std::count(contact_frames.begin(), contact_frames.end(), 1);
+  if (const auto first = std::find(contact_frames.begin(), contact_frames.end(), 1);
+      first != contact_frames.end()) {
+    check.first_contact_frame = static_cast<int>(first - contact_frames.begin());
+  }
   if (check.contact_pairs == 0) {
     check.violation = "Eq. 2 (" + tag + "): the two action history volumes do not touch (within " +
                       std::to_string(tolerances.contact_voxels) + " voxels)";

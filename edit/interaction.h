@@ -96,6 +96,7 @@ struct InteractionCheck {
   std::string violation;
   std::int64_t contact_pairs = 0;      // (a, b) voxel pairs that touch in space
   std::int64_t frames_in_contact = 0;  // frames at which some touching pair is held by both
+  int first_contact_frame = -1;        // the first of them; -1 when none
 };
 
 // Whether A and B (same grid, same τ), B moved by `b_moved`, form an interaction of `type`.

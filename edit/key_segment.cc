@@ -97,6 +97,13 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
       (a.gaze.size() != a.occupancy.size() || b.gaze.size() != b.occupancy.size())) {
     return InvalidArgument("mutual visibility needs a gazing cone for every frame of both actors");
   }
+  for (int frame : spec.contact_frames) {
+    if (frame < 0 || frame >= static_cast<int>(a.occupancy.size())) {
+      return InvalidArgument("the contact moment, frame " + std::to_string(frame) +
+                             " of the segment, lies outside its " +
+                             std::to_string(a.occupancy.size()) + " frames");
+    }
+  }
   KeySegmentConstraints k;
   k.spec_ = spec;
   ENSEMBLE_ASSIGN_OR_RETURN(k.body_a_, NonEmptyAhv(a.occupancy, {}, "A's body"));
@@ -141,14 +148,17 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
   return k;
 }
 
+InteractionCheck KeySegmentConstraints::TypeCheck(const FloorTransform& t) const {
+  // With B's region first, B stays and A moves by the inverse: the same relative placement.
+  return spec_.b_first
+             ? CheckInteraction(spec_.type, part_b_, part_a_, spec_.tolerances, t.Inverse()).value()
+             : CheckInteraction(spec_.type, part_a_, part_b_, spec_.tolerances, t).value();
+}
+
 PlacementVerdict KeySegmentConstraints::Test(const RelativePlacement& placement) const {
   const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
   PlacementVerdict v;
-  // With B's region first, B stays and A moves by the inverse: the same relative placement.
-  const InteractionCheck type =
-      spec_.b_first
-          ? CheckInteraction(spec_.type, part_b_, part_a_, spec_.tolerances, t.Inverse()).value()
-          : CheckInteraction(spec_.type, part_a_, part_b_, spec_.tolerances, t).value();
+  const InteractionCheck type = TypeCheck(t);
   if (!type.satisfied) {
     v.failed = "body-action type: " + type.violation;
     return v;
@@ -198,6 +208,18 @@ double KeySegmentConstraints::GazeMisfit(const RelativePlacement& placement) con
     }
   }
   return count == 0 ? 0 : 2 * sum / count;
+}
+
+double KeySegmentConstraints::ContactMomentMisfit(const RelativePlacement& placement) const {
+  if (spec_.contact_frames.empty()) return 0;
+  const InteractionCheck type = TypeCheck(PlaceB(pose_a_, pose_b_, placement));
+  const double tau = duration_frames();
+  double sum = 0;
+  for (int frame : spec_.contact_frames) {
+    const double d = type.first_contact_frame < 0 ? tau : type.first_contact_frame - frame;
+    sum += d * d;
+  }
+  return sum / static_cast<double>(spec_.contact_frames.size());
 }
 
 }  // namespace ensemble::edit

@@ -34,6 +34,9 @@ struct KeySegmentSpec {
   // Mutual visibility (Eq. 24): at every frame each actor's gazing cone holds part of the
   // other's `visible_*` (what of A B must see, what of B A must see; the body when empty), the
   // cones built with this aperture and height (Section 2.1.3).
+  // Frames of the segment (0..τ−1) at which the interest volumes should first touch: the moment
+  // an editor saw the contact in a take. Not a constraint: ContactMomentMisfit ranks by it.
+  std::vector<int> contact_frames;
   bool mutual_visibility = true;
   InterestVolume visible_a, visible_b;
   double cone_aperture_deg = 60.0, cone_height_m = 5.0;
@@ -66,8 +69,13 @@ class KeySegmentConstraints {
   // who look at each other were captured looking where the other stood.
   double GazeMisfit(const RelativePlacement& placement) const;
 
+  // How far from `contact_frames` the interest volumes first touch at `placement`: the mean
+  // squared difference (frames²); 0 without contact frames, τ² when they never touch.
+  double ContactMomentMisfit(const RelativePlacement& placement) const;
+
  private:
   KeySegmentConstraints() = default;
+  InteractionCheck TypeCheck(const FloorTransform& b_moved) const;
 
   KeySegmentSpec spec_;
   ActionHistoryVolume body_a_, body_b_, part_a_, part_b_;

@@ -204,6 +204,7 @@ void ReadWeights(yaml::Document& doc, yaml::MapReader& top, EditWeights* w) {
   reader.Optional("heading_step_deg", &w->heading_step_deg, "a number of degrees");
   reader.Optional("prior", &w->prior, "a number (per square metre)");
   reader.Optional("gaze", &w->gaze, "a number (per square radian)");
+  reader.Optional("contact_moment", &w->contact_moment, "a number (per square frame)");
   reader.Finish();
   if (reader.valid()) {
     if (Status s = w->Validate(); !s.ok()) doc.AddErrorAt("weights", "weights: " + s.message());
@@ -391,6 +392,17 @@ SegmentRead ReadSegment(yaml::Document& doc, const YAML::Node& node, int index,
       }
     }
   }
+  for (int take = 0; take < 2; ++take) {
+    const char* key = take == 0 ? "contact_frame_A" : "contact_frame_B";
+    int* frame = take == 0 ? &s.edit.contact_frame_a : &s.edit.contact_frame_b;
+    if (!reader.Optional(key, frame, "a frame number of the take")) continue;
+    const TakeFrames& range = take == 0 ? s.edit.frames_a : s.edit.frames_b;
+    if (s.frames_ok[take] && (*frame < range.first || *frame > range.last)) {
+      doc.AddErrorAt(reader.PathOf(key), s.label + ": " + key + " " + std::to_string(*frame) +
+                                             " lies outside the segment's frames " +
+                                             FramesText(range));
+    }
+  }
   reader.Optional("mutual_visibility", &s.edit.constraints.mutual_visibility, "true or false");
   for (const char* key : {"visible_A", "visible_B"}) {
     if (const auto n = reader.Child(key)) {
@@ -456,7 +468,8 @@ void CheckOrder(yaml::Document& doc, const std::vector<SegmentRead>& segments) {
 
 Status EditWeights::Validate() const {
   const std::pair<double, const char*> non_negative[] = {
-      {lambda, "lambda"}, {delta, "delta"}, {alpha, "alpha"}, {prior, "prior"}, {gaze, "gaze"}};
+      {lambda, "lambda"}, {delta, "delta"}, {alpha, "alpha"},
+      {prior, "prior"},   {gaze, "gaze"},   {contact_moment, "contact_moment"}};
   for (const auto& [value, name] : non_negative) {
     if (!(std::isfinite(value) && value >= 0)) {
       return InvalidArgument(std::string(name) + " must be a finite number >= 0, got " +

@@ -12,7 +12,8 @@
 //     theta_b_deg: [-30, 30, 2]
 //     levels: 3
 //   weights: {lambda: 1, delta: 0.5, alpha: 100, v_k_m_per_frame: 0.02,
-//             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1, gaze: 10}
+//             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1, gaze: 10,
+//             contact_moment: 0.01}
 //   key_segments:
 //     - name: handshake
 //       type: "0&0b"                 # or its alias (touch; contact is 0&0a), "0&+" when B acts
@@ -23,6 +24,8 @@
 //       never_touch:                 # optional: pairs that must never share a voxel
 //         - A: {parts_except: [right_hand, right_forearm, right_upper_arm]}
 //           B: {parts_except: [right_hand, right_forearm, right_upper_arm]}
+//       contact_frame_A: 51          # optional: the frame of each take where the parts first
+//       contact_frame_B: 48          #   touch, inside frames_A/_B (ranks, not a constraint)
 //       mutual_visibility: true
 //       visible_A: {parts: [head]}   # optional: what of A B's gaze must hold (default the body)
 //       visible_B: {parts: [head]}   # and of B A's
@@ -86,6 +89,8 @@ struct KeySegmentEdit {
   KeySegmentSpec constraints;
   InterestByName interest_a, interest_b;
   InterestByName visible_a, visible_b;  // for mutual visibility; the body by default
+  // The take frames at which the interest volumes first touch (-1: not given).
+  int contact_frame_a = -1, contact_frame_b = -1;
   std::vector<std::pair<InterestByName, InterestByName>> never_touch;
   PlacementSpace search;
 };
@@ -98,11 +103,13 @@ struct EditWeights {
   double v_k_m_per_frame = 0.02;    // Eq. 34: speeds above it keep their acceleration only
   double r_k_rad_per_frame = 0.02;  // Eq. 35
   double heading_step_deg = 1;      // the pair headings the dynamic programme tries
-  // Eq. 26 does not choose among a key segment's accepted samples when it has no neighbour. Two
-  // terms do (edit/inter_key.h): the gaze misfit (rad⁻²: each actor's gaze against the line to
-  // the other's eyes), and a pull towards the baseline's relative position (m⁻²).
+  // Eq. 26 does not choose among a key segment's accepted samples when it has no neighbour.
+  // Terms of ours do (edit/inter_key.h): the gaze misfit (per rad²: each actor's gaze against
+  // the line to the other's eyes), the contact-moment misfit (per frame²: the parts first touch
+  // away from contact_frame_A/_B), and a pull towards the baseline's relative position (m⁻²).
   double prior = 0.1;
   double gaze = 10.0;
+  double contact_moment = 0.01;
 
   Status Validate() const;
 };

@@ -89,15 +89,15 @@ Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<Tak
   out << "key_segments:\n";
   for (std::size_t i = 0; i < scenario.key_segments.size(); ++i) {
     const KeySegment& k = scenario.key_segments[i];
+    auto take_frame = [&](int actor, int scenario_frame) {
+      const CaptureOffset& o = plans[actor].offsets[actor];
+      return static_cast<int>(
+          std::lround(o.TakeTime(scenario_frame / scenario.fps) * scenario.fps));
+    };
     int frames[2][2];
     for (int actor = 0; actor < 2; ++actor) {
-      const CaptureOffset& o = plans[actor].offsets[actor];
-      auto take_frame = [&](int scenario_frame) {
-        return static_cast<int>(
-            std::lround(o.TakeTime(scenario_frame / scenario.fps) * scenario.fps));
-      };
-      frames[actor][0] = take_frame(k.start_frame);
-      frames[actor][1] = take_frame(k.end_frame);
+      frames[actor][0] = take_frame(actor, k.start_frame);
+      frames[actor][1] = take_frame(actor, k.end_frame);
       if (frames[actor][1] >= plans[actor].frame_count) {
         return InvalidArgument("key segment " + std::to_string(i + 1) + " of '" + scenario.name +
                                "' lies at frames [" + std::to_string(frames[actor][0]) + ", " +
@@ -111,6 +111,11 @@ Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<Tak
     out << "    type: \"" << k.type << "\"\n";
     out << "    frames_A: [" << frames[0][0] << ", " << frames[0][1] << "]\n";
     out << "    frames_B: [" << frames[1][0] << ", " << frames[1][1] << "]\n";
+    if (k.contact_frame >= 0 && (k.type == "0&0a" || k.type == "0&0b")) {
+      // The moment of contact is otherwise free for these types (strikes end on it anyway).
+      out << "    contact_frame_A: " << take_frame(0, k.contact_frame) << "\n";
+      out << "    contact_frame_B: " << take_frame(1, k.contact_frame) << "\n";
+    }
     out << "    interest_A: {parts: [" << BodyPartName(k.part_a) << "]}\n";
     out << "    interest_B: {parts: [" << BodyPartName(k.part_b) << "]}\n";
     out << "    never_touch:  # every part but the interacting arm\n";

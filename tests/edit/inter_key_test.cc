@@ -141,6 +141,23 @@ TEST(InterKey, ALoneKeySegmentTakesTheAcceptedSampleNearestTheBaseline) {
   EXPECT_NEAR(PlacementOf(e.edited_a, e.edited_b).distance_m, chosen.distance_m, 1e-9);
 }
 
+// The misfit (the takes' gaze and contact moment) outweighs the pull to the baseline: among a
+// ridge of accepted samples, the one that fits is chosen, and the cost counts its misfit.
+TEST(InterKey, TheMisfitChoosesAmongAcceptedSamplesAndCountsInTheCost) {
+  std::vector<KeySegmentChoices> segments = {Walk()[0]};
+  const RelativePlacement base = PlacementOf(segments[0].baseline_a, segments[0].baseline_b);
+  for (int i = -4; i <= 4; ++i) {
+    segments[0].accepted.push_back(
+        {base.distance_m + 0.05 * i, base.theta_a_rad, base.theta_b_rad});
+    segments[0].misfit.push_back(0.01 * (i - 3) * (i - 3));  // fits best 0.15 m farther
+  }
+  const InterKeySolution solution = SolveInterKey(segments).value();
+  EXPECT_EQ(solution.segments[0].sample, 7u);
+  EXPECT_NEAR(InterKeyCost(segments, solution.segments, {}), solution.cost, 1e-9);
+  segments[0].misfit.pop_back();
+  EXPECT_FALSE(SolveInterKey(segments).ok());  // one misfit per accepted sample
+}
+
 TEST(InterKey, TheTransformsMoveTheBaselinePosesToTheEditedOnes) {
   std::vector<KeySegmentChoices> segments = Walk();
   for (KeySegmentChoices& s : segments) {

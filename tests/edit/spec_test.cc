@@ -100,6 +100,8 @@ key_segments:
     never_touch:
       - A: {parts_except: [right_hand, right_forearm, right_upper_arm]}
         B: {}
+    contact_frame_A: 50
+    contact_frame_B: 60
     mutual_visibility: false
     visible_A: {parts: [head]}
     visible_B: {parts_except: [left_hand]}
@@ -159,6 +161,8 @@ key_segments:
               ElementsAre("right_hand", "right_forearm", "right_upper_arm"));
   EXPECT_TRUE(k0.never_touch[0].second.IsBody());
   EXPECT_FALSE(k0.constraints.mutual_visibility);
+  EXPECT_EQ(k0.contact_frame_a, 50);
+  EXPECT_EQ(k0.contact_frame_b, 60);
   EXPECT_THAT(k0.visible_a.parts, ElementsAre("head"));
   EXPECT_THAT(k0.visible_b.parts_except, ElementsAre("left_hand"));
   EXPECT_EQ(k0.constraints.cone_aperture_deg, 25);
@@ -186,6 +190,7 @@ key_segments:
   EXPECT_TRUE(k1.interest_b.IsBody());
   EXPECT_TRUE(k1.never_touch.empty());
   EXPECT_TRUE(k1.constraints.mutual_visibility);
+  EXPECT_EQ(k1.contact_frame_a, -1);
   EXPECT_TRUE(k1.visible_a.IsBody());
   EXPECT_TRUE(k1.visible_b.IsBody());
   EXPECT_EQ(k1.constraints.cone_aperture_deg, 60);
@@ -362,12 +367,16 @@ key_segments:
   EXPECT_THAT(Errors(""), HasSubstr("the edit spec is empty"));
 }
 
-TEST(EditSpec, AGazeConeOfNoApertureOrHeightIsAnError) {
+TEST(EditSpec, AGazeConeOfNoApertureOrAContactFrameOutsideTheSegmentIsAnError) {
   const std::string text = kTakes + R"(key_segments:
   - {type: contact, frames_A: [0, 1], frames_B: [0, 1], gaze_cone: {aperture_deg: 180}}
+  - {type: touch, frames_A: [5, 9], frames_B: [5, 9], contact_frame_B: 12}
 )";
-  EXPECT_TRUE(HasError(Errors(text), text, "gaze_cone",
+  const std::string errors = Errors(text);
+  EXPECT_TRUE(HasError(errors, text, "gaze_cone",
                        "gaze_cone needs 0 < aperture_deg < 180 and height_m > 0"));
+  EXPECT_TRUE(HasError(errors, text, "contact_frame_B",
+                       "contact_frame_B 12 lies outside the segment's frames"));
 }
 
 TEST(EditSpec, InvalidWeightsAreErrors) {
