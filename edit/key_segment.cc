@@ -212,11 +212,20 @@ double KeySegmentConstraints::GazeMisfit(const RelativePlacement& placement) con
 
 double KeySegmentConstraints::ContactMomentMisfit(const RelativePlacement& placement) const {
   if (spec_.contact_frames.empty()) return 0;
-  const InteractionCheck type = TypeCheck(PlaceB(pose_a_, pose_b_, placement));
+  // The first frame the parts share a voxel: within `contact_voxels`, strikes that ease in to a
+  // stop touch several frames before they arrive.
+  InteractionTolerances meet = spec_.tolerances;
+  meet.contact_voxels = 0;
+  meet.pairs = ContactPairs::kSpatial;
+  const InteractionCheck check =
+      CheckInteraction(InteractionType::kContactAtSomeMoment, part_a_, part_b_, meet,
+                       PlaceB(pose_a_, pose_b_, placement))
+          .value();
+  const int first = check.first_contact_frame;
   const double tau = duration_frames();
   double sum = 0;
   for (int frame : spec_.contact_frames) {
-    const double d = type.first_contact_frame < 0 ? tau : type.first_contact_frame - frame;
+    const double d = first < 0 ? tau : first - frame;
     sum += d * d;
   }
   return sum / static_cast<double>(spec_.contact_frames.size());

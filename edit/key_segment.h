@@ -34,8 +34,9 @@ struct KeySegmentSpec {
   // Mutual visibility (Eq. 24): at every frame each actor's gazing cone holds part of the
   // other's `visible_*` (what of A B must see, what of B A must see; the body when empty), the
   // cones built with this aperture and height (Section 2.1.3).
-  // Frames of the segment (0..τ−1) at which the interest volumes should first touch: the moment
-  // an editor saw the contact in a take. Not a constraint: ContactMomentMisfit ranks by it.
+  // Frames of the segment (0..τ−1) at which the interest volumes should first meet (share a
+  // voxel): the moment an editor saw the contact in a take. Not a constraint:
+  // ContactMomentMisfit ranks by it.
   std::vector<int> contact_frames;
   bool mutual_visibility = true;
   InterestVolume visible_a, visible_b;
@@ -69,8 +70,9 @@ class KeySegmentConstraints {
   // who look at each other were captured looking where the other stood.
   double GazeMisfit(const RelativePlacement& placement) const;
 
-  // How far from `contact_frames` the interest volumes first touch at `placement`: the mean
-  // squared difference (frames²); 0 without contact frames, τ² when they never touch.
+  // How far from `contact_frames` the interest volumes first share a voxel at `placement` (not
+  // merely within `contact_voxels`: strikes easing to a stop come that close frames early): the
+  // mean squared difference (frames²); 0 without contact frames, τ² when they never meet.
   double ContactMomentMisfit(const RelativePlacement& placement) const;
 
  private:

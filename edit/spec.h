@@ -25,7 +25,7 @@
 //         - A: {parts_except: [right_hand, right_forearm, right_upper_arm]}
 //           B: {parts_except: [right_hand, right_forearm, right_upper_arm]}
 //       contact_frame_A: 51          # optional: the frame of each take where the parts first
-//       contact_frame_B: 48          #   touch, inside frames_A/_B (ranks, not a constraint)
+//       contact_frame_B: 48          #   meet, inside frames_A/_B (ranks, not a constraint)
 //       mutual_visibility: true
 //       visible_A: {parts: [head]}   # optional: what of A B's gaze must hold (default the body)
 //       visible_B: {parts: [head]}   # and of B A's
@@ -89,7 +89,7 @@ struct KeySegmentEdit {
   KeySegmentSpec constraints;
   InterestByName interest_a, interest_b;
   InterestByName visible_a, visible_b;  // for mutual visibility; the body by default
-  // The take frames at which the interest volumes first touch (-1: not given).
+  // The take frames at which the interest volumes first meet (-1: not given).
   int contact_frame_a = -1, contact_frame_b = -1;
   std::vector<std::pair<InterestByName, InterestByName>> never_touch;
   PlacementSpace search;
@@ -105,7 +105,7 @@ struct EditWeights {
   double heading_step_deg = 1;      // the pair headings the dynamic programme tries
   // Eq. 26 does not choose among a key segment's accepted samples when it has no neighbour.
   // Terms of ours do (edit/inter_key.h): the gaze misfit (per rad²: each actor's gaze against
-  // the line to the other's eyes), the contact-moment misfit (per frame²: the parts first touch
+  // the line to the other's eyes), the contact-moment misfit (per frame²: the parts first meet
   // away from contact_frame_A/_B), and a pull towards the baseline's relative position (m⁻²).
   double prior = 0.1;
   double gaze = 10.0;

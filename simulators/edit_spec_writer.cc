@@ -111,8 +111,8 @@ Result<std::string> EditSpecYaml(const Scenario& scenario, const std::vector<Tak
     out << "    type: \"" << k.type << "\"\n";
     out << "    frames_A: [" << frames[0][0] << ", " << frames[0][1] << "]\n";
     out << "    frames_B: [" << frames[1][0] << ", " << frames[1][1] << "]\n";
-    if (k.contact_frame >= 0 && (k.type == "0&0a" || k.type == "0&0b")) {
-      // The moment of contact is otherwise free for these types (strikes end on it anyway).
+    if (k.contact_frame >= 0) {
+      // When the parts first share a voxel: it ranks the distances the constraints leave open.
       out << "    contact_frame_A: " << take_frame(0, k.contact_frame) << "\n";
       out << "    contact_frame_B: " << take_frame(1, k.contact_frame) << "\n";
     }

@@ -5,13 +5,16 @@
 //     against coarse to fine, and whether both accept the same samples;
 //   - from a baseline 0.2 m and 10° off the truth: how many finest sampling steps each key
 //     segment's chosen placement lies from the truth's;
-//   - whether baselines 0.3 m or 20° off the truth violate a constraint.
+//   - whether baselines 0.3 m or 20° off the truth violate a constraint;
+//   - with --baselines, the same from eight more baselines at the edge of the 0.3 m /
+//     20°: shifted 0.3 m towards each of four directions, turned ±20°.
 //
-//   edit_bench [--voxel 0.01] [--scenario NAME] [--seeds 3] [--exhaustive]
+//   edit_bench [--voxel 0.01] [--scenario NAME] [--seeds 3] [--exhaustive] [--baselines]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -28,7 +31,7 @@ using namespace ensemble::edit::testing;
 int Main(int argc, char** argv) {
   double voxel_m = 0.01;
   int seeds = 3;
-  bool exhaustive = false;
+  bool exhaustive = false, baselines = false;
   std::vector<std::string> scenarios = {"handshake", "highfive", "chambara", "kungfu"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -40,14 +43,17 @@ int Main(int argc, char** argv) {
       seeds = std::atoi(argv[++i]);
     } else if (a == "--exhaustive") {
       exhaustive = true;
+    } else if (a == "--baselines") {
+      baselines = true;
     } else {
       std::fprintf(stderr,
-                   "usage: edit_bench [--voxel M] [--scenario NAME] [--seeds N] [--exhaustive]\n");
+                   "usage: edit_bench [--voxel M] [--scenario NAME] [--seeds N] [--exhaustive] "
+                   "[--baselines]\n");
       return 2;
     }
   }
   std::printf("voxel %.3f m, baseline 0.2 m and 10° off the truth unless said\n", voxel_m);
-  std::vector<double> total_s, steps;
+  std::vector<double> total_s, steps, edge_steps;
   std::int64_t violated_03 = 0, violated_20 = 0, runs = 0;
   for (const std::string& scenario : scenarios) {
     for (int seed = 1; seed <= seeds; ++seed) {
@@ -97,6 +103,25 @@ int Main(int argc, char** argv) {
         }
         std::printf("\n");
       }
+      for (int b = 0; baselines && b < 8; ++b) {
+        const double direction = 0.7 + b * std::numbers::pi / 2, yaw = b < 4 ? 20.0 : -20.0;
+        const auto from_edge =
+            RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.3, yaw, direction)), options);
+        std::printf("    from 0.3 m towards %+4.0f° and %+3.0f°:", WrapAngle(direction) / kDeg,
+                    yaw);
+        if (!from_edge.ok()) {
+          std::printf(" %s\n", from_edge.status().ToString().c_str());
+          continue;
+        }
+        for (std::size_t k = 0; k < from_edge->key_segments.size(); ++k) {
+          const double s =
+              StepsFrom(from_edge->key_segments[k].chosen, truth->key_segments[k].baseline,
+                        at_truth.key_segments[k].search);
+          edge_steps.push_back(s);
+          std::printf(" %.1f", s);
+        }
+        std::printf(" steps\n");
+      }
       for (const auto& [shift_m, yaw_deg] : {std::pair{0.3, 0.0}, std::pair{0.0, 20.0}}) {
         const auto off =
             RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, shift_m, yaw_deg)), baseline_only);
@@ -120,6 +145,15 @@ int Main(int argc, char** argv) {
       steps.empty() ? 0.0 : *std::max_element(steps.begin(), steps.end()),
       static_cast<long long>(violated_03), static_cast<long long>(runs),
       static_cast<long long>(violated_20), static_cast<long long>(runs));
+  if (!edge_steps.empty()) {
+    const auto within =
+        std::count_if(edge_steps.begin(), edge_steps.end(), [](double s) { return s <= 2.0; });
+    std::printf(
+        "from baselines 0.3 m and 20° off: median %.1f, worst %.1f finest steps; %lld of "
+        "%zu key segments within 2\n",
+        bench::Median(edge_steps), *std::max_element(edge_steps.begin(), edge_steps.end()),
+        static_cast<long long>(within), edge_steps.size());
+  }
   RemoveRenderedTakes();
   return 0;
 }

@@ -94,10 +94,9 @@ TEST(KeySegment, CoarseToFineMatchesTheExhaustiveSearchAndKeepsTheTruth) {
   EXPECT_TRUE(std::binary_search(all.accepted.begin(), all.accepted.end(), nearest));
 }
 
-// The high five's hands come within a voxel of each other (touch) a few frames before the
-// scripted moment of contact (frame 12 of the segment) at the truth; 12 cm closer they meet
-// earlier still, so the contact-moment misfit ranks the truth above a placement the
-// constraints accept as well.
+// At the truth the high five's hands first share a voxel within a frame of the scripted moment
+// of contact (frame 12 of the segment; within a voxel of each other they are 4 frames sooner);
+// 12 cm closer, which the constraints accept as well, they meet 5 frames early.
 TEST(KeySegment, TheContactMomentMisfitIsLeastAtTheTruth) {
   SeparateSegment s = Capture("highfive", 0);
   const sim::KeySegment& key = sim::FindScenario("highfive")->key_segments[0];
@@ -109,9 +108,8 @@ TEST(KeySegment, TheContactMomentMisfitIsLeastAtTheTruth) {
   ASSERT_TRUE(k.Test(closer).satisfied) << k.Test(closer).failed;
   std::printf("contact-moment misfit: truth %.1f, 12 cm closer %.1f frames²\n",
               k.ContactMomentMisfit(truth), k.ContactMomentMisfit(closer));
-  EXPECT_LE(k.ContactMomentMisfit(truth), 25.0);  // within 5 frames
-  EXPECT_GE(std::sqrt(k.ContactMomentMisfit(closer)), std::sqrt(k.ContactMomentMisfit(truth)) + 1)
-      << "12 cm closer, the hands should meet at least a frame earlier";
+  EXPECT_LE(k.ContactMomentMisfit(truth), 4.0);   // within 2 frames
+  EXPECT_GE(k.ContactMomentMisfit(closer), 9.0);  // 3 frames early or more
   s.spec.contact_frames = {static_cast<int>(s.a.occupancy.size())};
   EXPECT_FALSE(KeySegmentConstraints::Create(s.a, s.b, s.spec).ok());
 }

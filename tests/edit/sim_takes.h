@@ -96,13 +96,14 @@ inline Eigen::Vector2d TrueRootOfB(const Takes& t, const EditSpec& spec) {
   return t.b_true.Apply({root.at(0).get<double>(), root.at(1).get<double>(), 0}).head<2>();
 }
 
-// The truth, then B turned by `yaw_deg` about its root and shifted by `shift_m`: an editor's
-// guess that far off.
-inline FloorTransform Off(const Takes& t, const EditSpec& spec, double shift_m, double yaw_deg) {
+// The truth, then B turned by `yaw_deg` about its root and shifted by `shift_m` towards
+// `direction_rad` (in A's world): an editor's guess that far off.
+inline FloorTransform Off(const Takes& t, const EditSpec& spec, double shift_m, double yaw_deg,
+                          double direction_rad = 0.7) {
   FloorTransform off;
   off.yaw_rad = yaw_deg * kDeg;
   off.pivot_on_floor = TrueRootOfB(t, spec);
-  off.translation_m = Eigen::Vector2d(shift_m * std::cos(0.7), shift_m * std::sin(0.7));
+  off.translation_m = shift_m * Eigen::Vector2d(std::cos(direction_rad), std::sin(direction_rad));
   return Compose(off, t.b_true);
 }
 
