@@ -196,7 +196,7 @@ double KeySegmentConstraints::GazeMisfit(const RelativePlacement& placement) con
   double sum = 0;
   int count = 0;
   for (std::size_t f = 0; f < gaze_a_.size() && f < gaze_b_.size(); ++f) {
-    // B's eyes taken into A's world; A's taken into B's take for B's gaze, which is the same.
+    // B's eyes taken into A's take for A's gaze, A's into B's take for B's gaze.
     const Eigen::Vector3d b_eyes = t.Apply(gaze_b_[f].apex_in_world);
     const Eigen::Vector3d a_eyes_in_b = t.Inverse().Apply(gaze_a_[f].apex_in_world);
     for (const auto& e :

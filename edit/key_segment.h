@@ -31,13 +31,13 @@ struct KeySegmentSpec {
   InterestVolume interest_a, interest_b;  // the parts whose actions make the interaction
   // Pairs of A's and B's interest volumes that must never touch (fidelity).
   std::vector<std::pair<InterestVolume, InterestVolume>> never_touch;
-  // Mutual visibility (Eq. 24): at every frame each actor's gazing cone holds part of the
-  // other's `visible_*` (what of A B must see, what of B A must see; the body when empty), the
-  // cones built with this aperture and height (Section 2.1.3).
   // Frames of the segment (0..τ−1) at which the interest volumes should first meet (share a
   // voxel): the moment an editor saw the contact in a take. Not a constraint:
   // ContactMomentMisfit ranks by it.
   std::vector<int> contact_frames;
+  // Mutual visibility (Eq. 24): at every frame each actor's gazing cone holds part of the
+  // other's `visible_*` (what of A B must see, what of B A must see; the body when empty), the
+  // cones built with this aperture and height (Section 2.1.3).
   bool mutual_visibility = true;
   InterestVolume visible_a, visible_b;
   double cone_aperture_deg = 60.0, cone_height_m = 5.0;

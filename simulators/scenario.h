@@ -21,7 +21,7 @@ struct KeySegment {
   std::string type;
   BodyPart part_a = BodyPart::kNone;  // the touching parts, A's and B's
   BodyPart part_b = BodyPart::kNone;
-  int contact_frame = -1;  // the frame of contact, for "at some moment" types
+  int contact_frame = -1;  // where the parts first meet, when the script sets it
 };
 
 // Boards are printed on 6 mm card; the printed face is the board frame's z = 0 plane.

@@ -597,7 +597,14 @@ TEST(SimEditSpec, EveryScenariosSpecReadsBackAtTheTruthsFramesAndParts) {
         EXPECT_EQ(frames.first, take_frame(truth.start_frame));
         EXPECT_EQ(frames.last, take_frame(truth.end_frame));
         EXPECT_LT(frames.last, plans[actor].frame_count);
+        const int contact = actor == 0 ? k.contact_frame_a : k.contact_frame_b;
+        EXPECT_EQ(contact, truth.contact_frame < 0 ? -1 : take_frame(truth.contact_frame));
       }
+      const auto head = ResolveInterestByName(k.visible_a, labels);
+      ASSERT_TRUE(head.ok()) << head.status().message();
+      EXPECT_EQ(head->part_labels,
+                (std::set<std::uint8_t>{static_cast<std::uint8_t>(sim::BodyPart::kHead)}));
+      EXPECT_EQ(k.constraints.cone_aperture_deg, 20);
       const auto part_a = ResolveInterestByName(k.interest_a, labels);
       const auto part_b = ResolveInterestByName(k.interest_b, labels);
       ASSERT_TRUE(part_a.ok()) << part_a.status().message();
