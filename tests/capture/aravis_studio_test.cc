@@ -328,12 +328,19 @@ TEST_F(AravisStudio, AKilledCameraIsReportedWithinASecondAndReopenedWhenItComesB
       std::chrono::duration<double>(steady_clock::now() - killed_at).count();
   EXPECT_LE(reported_after_s, 1.0)
       << "the lost camera was reported after " << reported_after_s << " s";
-  std::this_thread::sleep_for(std::chrono::seconds(1));
+  // The others' rate over the next 1.5 s, between two health snapshots: one 500 ms interval's
+  // fps alone dips when this shared machine stalls for a few frames.
+  const StudioHealth when_reported = pipeline->Health();
+  std::this_thread::sleep_for(milliseconds(1500));
   const StudioHealth while_gone = pipeline->Health();
+  const double snapshots_apart_s = while_gone.uptime_s - when_reported.uptime_s;
+  ASSERT_GE(snapshots_apart_s, 0.9);
   EXPECT_FALSE(while_gone.cameras[2].connected);
   for (int c : {0, 1, 3}) {
     EXPECT_TRUE(while_gone.cameras[c].connected);
-    EXPECT_NEAR(while_gone.cameras[c].fps, 25, 6) << "camera " << c << " kept recording";
+    const double fps = (while_gone.cameras[c].frames_sent - when_reported.cameras[c].frames_sent) /
+                       snapshots_apart_s;
+    EXPECT_NEAR(fps, 25, 6) << "camera " << c << " kept recording";
   }
 
   ASSERT_TRUE(processes[2]->Start());
