@@ -289,23 +289,34 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
   std::this_thread::sleep_for(std::chrono::seconds(2));
   ENSEMBLE_ASSIGN_OR_RETURN(const capture::PipelineReport report, pipeline->Stop());
   ENSEMBLE_ASSIGN_OR_RETURN(const TakeScanReport verified, VerifyTake(report.take_dir));
-  std::int64_t shed = 0, underruns = 0;
+  std::int64_t shed = 0, underruns = 0, triggers_missed = 0;
   for (const auto& c : report.cameras) {
     shed += c.frames_shed;
     underruns += c.health.frames_underrun;
+    triggers_missed += c.health.triggers_missed;
   }
   std::cout << "      " << report.assembly.complete_sets << " complete and "
             << report.assembly.incomplete_sets << " incomplete frame sets from "
             << report.cameras.size() << " simulated cameras, " << shed << " frames shed, "
             << underruns << " underruns; recorded to " << report.take_dir << ", "
             << verified.records << " frames, checksums OK\n";
+  if (report.frame_sets_not_recorded != 0) {
+    std::cout
+        << "      note: " << report.frame_sets_not_recorded
+        << " frame sets not recorded: the recorder fell behind (a busy host or a slow disk)\n";
+  }
   if (report.assembly.incomplete_sets != 0) {
     // Every loss is counted and named in the take; on a machine busy with other work two cores
     // may not keep up with 16 UXGA cameras, which is a figure to report, not a broken pipeline.
-    std::cout
-        << "      note: " << report.assembly.incomplete_sets
-        << " sets incomplete: frames arrived after the assembly deadline (the machine did not "
-           "keep up); the take names the missing frames\n";
+    std::cout << "      note: " << report.assembly.incomplete_sets
+              << " sets incomplete (the take names the missing frames): "
+              << report.assembly.late_frames << " frames late for their set, "
+              << report.assembly.foreign_frames << " off their set's time, "
+              << report.assembly.duplicate_frames << " duplicates, " << triggers_missed
+              << " triggers missed; missing per camera:";
+    for (const auto& [id, missing] : report.assembly.missing_per_camera)
+      std::cout << " " << ToString(id) << " " << missing;
+    std::cout << "\n";
   }
   if (verified.bad_records != 0 || report.assembly.complete_sets == 0) {
     return DataLoss("the live capture recorded damaged frames or no complete frame set");
@@ -313,6 +324,8 @@ Result<nlohmann::json> StageCapture(const StudioConfig& config, const std::strin
   return nlohmann::json{{"take", report.take_dir},
                         {"complete_sets", report.assembly.complete_sets},
                         {"incomplete_sets", report.assembly.incomplete_sets},
+                        {"sets_not_recorded", report.frame_sets_not_recorded},
+                        {"triggers_missed", triggers_missed},
                         {"frames_shed", shed},
                         {"underruns", underruns}};
 }

@@ -202,13 +202,11 @@ Status CapturePipeline::Start() {
   if (impl.started) return FailedPrecondition("the capture is already running");
   sync::TriggerIndexOptions& indexing = impl.indexing;
   indexing.period_ns = static_cast<std::int64_t>(std::llround(1e9 / options_.studio.fps));
-  // Trigger 0 is one period from now, when the cameras (started just below) and the software
-  // trigger expose first; free-running or hardware-triggered cameras move it onto their phase.
+  // Trigger 0 is about one period from now, when the cameras (started just below) and the
+  // software trigger expose first; the first exposure numbered moves it onto the cameras' phase.
   indexing.studio_epoch = HostNow() + indexing.period_ns;
-  if (options_.studio.trigger != TriggerMode::kSoftware) {  // no trigger of ours to place it
-    indexing.free_run_epoch =
-        std::make_shared<sync::FreeRunEpoch>(indexing.studio_epoch, indexing.period_ns);
-  }
+  indexing.shared_epoch =
+      std::make_shared<sync::SharedEpoch>(indexing.studio_epoch, indexing.period_ns);
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     impl.indexers.emplace_back(indexing);
     impl.push.emplace_back(impl.context, zmq::socket_type::push);

@@ -53,9 +53,25 @@ Status SimCamera::Configure(const capture::CameraSettings& settings) {
 Status SimCamera::Start() {
   std::lock_guard lock(mutex_);
   if (running_) return Status::Ok();
+  const TakeCamera& info = *take_->manifest().Find(source_);
+  const std::size_t frame_bytes =
+      Image(info.width_px, info.height_px, info.pixel_format).size_bytes();
+  const std::int64_t frame_count = take_->manifest().frame_count;
+  cache_.clear();
+  if (static_cast<std::size_t>(frame_count) * frame_bytes <= kCacheBytes) {
+    for (std::int64_t i = 0; i < frame_count; ++i) {
+      auto frame = take_->Read(source_, FrameIndex(i));
+      if (!frame.ok()) {  // played as an aborted frame, as when read live
+        cache_.clear();
+        break;
+      }
+      cache_.push_back(std::move(*frame));
+    }
+  }
   running_ = true;
   stop_ = false;
-  pending_triggers_ = 0;
+  pending_triggers_.clear();
+  last_trigger_.reset();
   thread_ = std::thread([this] { Run(); });
   return Status::Ok();
 }
@@ -96,12 +112,17 @@ Status SimCamera::Trigger(TriggerMode source) {
       return FailedPrecondition(ToString(id_) + " is not configured for " +
                                 std::string(TriggerModeName(source)) + " triggers");
     }
-    if (pending_triggers_ > 0) {
-      ++health_.triggers_missed;  // the previous trigger has not started its exposure yet
+    const auto now = std::chrono::steady_clock::now();
+    // The sensor takes a trigger unless it is still exposing the previous one (it reads out
+    // while exposing the next); how soon this thread gets to the frame is the host's latency.
+    const auto busy = std::chrono::microseconds(settings_.exposure_us);
+    if ((last_trigger_ && now - *last_trigger_ < busy) ||
+        pending_triggers_.size() >= kMaxPendingTriggers) {
+      ++health_.triggers_missed;
       return Status::Ok();
     }
-    ++pending_triggers_;
-    triggered_at_ = std::chrono::steady_clock::now();
+    last_trigger_ = now;
+    pending_triggers_.push_back(now);
   }
   wake_.notify_all();
   return Status::Ok();
@@ -114,14 +135,20 @@ void SimCamera::Run() {
   std::unique_lock lock(mutex_);
   while (!stop_) {
     if (settings_.trigger != TriggerMode::kFreeRun) {
-      wake_.wait(lock, [&] { return stop_ || pending_triggers_ > 0; });
+      wake_.wait(lock, [&] { return stop_ || !pending_triggers_.empty(); });
       if (stop_) break;
-      pending_triggers_ = 0;  // consumed as the exposure starts; the next one may come now
     } else {
       next += period;
       if (wake_.wait_until(lock, next, [&] { return stop_; })) break;
     }
-    const auto exposure_start = settings_.trigger != TriggerMode::kFreeRun ? triggered_at_ : next;
+    auto exposure_start = next;
+    if (settings_.trigger != TriggerMode::kFreeRun) {
+      exposure_start = pending_triggers_.front();
+      pending_triggers_.pop_front();
+    }
+    // No frame before its exposure has ended.
+    const auto exposed = exposure_start + std::chrono::microseconds(settings_.exposure_us);
+    if (wake_.wait_until(lock, exposed, [&] { return stop_; })) break;
     lock.unlock();
     Expose(exposure_start);
     lock.lock();
@@ -133,9 +160,11 @@ void SimCamera::Expose(std::chrono::steady_clock::time_point exposure_start) {
       std::chrono::duration_cast<std::chrono::nanoseconds>(exposure_start.time_since_epoch())
           .count();
   const std::int64_t frame_count = take_->manifest().frame_count;
-  auto frame =
-      take_->Read(source_, FrameIndex(frames_exposed_ % std::max<std::int64_t>(1, frame_count)));
+  const std::int64_t index = frames_exposed_ % std::max<std::int64_t>(1, frame_count);
   ++frames_exposed_;
+  Result<Frame> frame = cache_.empty()
+                            ? take_->Read(source_, FrameIndex(index))
+                            : Result<Frame>(cache_[index]);  // a copy: the pixels move on
   Frame out;
   if (frame.ok()) {
     out = std::move(*frame);

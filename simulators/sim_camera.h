@@ -10,7 +10,9 @@
 #include <deque>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
+#include <vector>
 
 #include "capture/camera.h"
 #include "core/take.h"
@@ -39,7 +41,8 @@ class SimCamera final : public capture::Camera {
   Result<std::optional<Frame>> NextFrame(std::chrono::milliseconds timeout) override;
   Status SoftwareTrigger() override;
   // A pulse on the camera's trigger input (TriggerMode::kHardware): from a trigger box. A
-  // pulse while the previous exposure has not started is missed and counted.
+  // pulse (or software trigger) within the previous one's exposure is missed and counted; a
+  // busy host delays the frames, as it would a real camera's.
   void TriggerLine();
   capture::CameraHealth health() const override;
 
@@ -62,10 +65,16 @@ class SimCamera final : public capture::Camera {
   std::condition_variable frame_ready_, wake_;
   std::deque<Frame> pool_;
   bool running_ = false, stop_ = false;
-  int pending_triggers_ = 0;
-  std::chrono::steady_clock::time_point triggered_at_;  // of the pending trigger
+  static constexpr std::size_t kMaxPendingTriggers = 64;  // triggers not yet turned into frames
+  std::deque<std::chrono::steady_clock::time_point> pending_triggers_;
+  std::optional<std::chrono::steady_clock::time_point> last_trigger_;
   capture::CameraHealth health_;
   std::thread thread_;
+  // The take's frames of this camera, read once at Start() when they fit kCacheBytes: a sensor
+  // exposes without reading a disk, and 16 cameras re-reading UXGA frames at 25 Hz kept a
+  // 2-core host from serving its triggers.
+  static constexpr std::size_t kCacheBytes = std::size_t{64} << 20;
+  std::vector<Frame> cache_;
   std::int64_t frames_exposed_ = 0;
   std::uint16_t next_block_id_ = 65401;
 };

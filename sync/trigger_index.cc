@@ -9,7 +9,7 @@ TriggerIndexer::TriggerIndexer(TriggerIndexOptions options)
   ENSEMBLE_CHECK(options_.period_ns > 0, "trigger period must be positive");
 }
 
-HostNs FreeRunEpoch::Fix(HostNs exposure) {
+HostNs SharedEpoch::Fix(HostNs exposure) {
   std::lock_guard lock(mutex_);
   if (!fixed_) {
     const std::int64_t periods =
@@ -23,9 +23,8 @@ std::int64_t TriggerIndexer::IndexFromTime(const FrameMeta& meta) const {
   // Exposure start on the host clock: from the clock model, else arrival minus the latency.
   const std::int64_t exposure_host_ns =
       clock_.HostFromDevice(meta.device_ns).ns() - options_.nominal_latency_ns;
-  const HostNs epoch = options_.free_run_epoch
-                           ? options_.free_run_epoch->Fix(HostNs(exposure_host_ns))
-                           : options_.studio_epoch;
+  const HostNs epoch = options_.shared_epoch ? options_.shared_epoch->Fix(HostNs(exposure_host_ns))
+                                             : options_.studio_epoch;
   const double periods =
       static_cast<double>(exposure_host_ns - epoch.ns()) / static_cast<double>(options_.period_ns);
   return static_cast<std::int64_t>(std::llround(periods));

@@ -14,12 +14,15 @@
 
 namespace ensemble::sync {
 
-// Trigger 0 of free-running cameras, which no trigger of ours places: fixed on the phase of the
-// first exposure numbered (by any camera), so that cameras of a common phase sit half a period
-// from the rounding boundaries. Shared by the cameras' indexers; thread-safe.
-class FreeRunEpoch {
+// Trigger 0 as the cameras' clock models see it: fixed on the phase of the first exposure
+// numbered (by any camera), so that cameras of a common phase sit half a period from the rounding
+// boundaries. A clock model puts an exposure at its reception with the smallest latency seen, up
+// to half a period after a trigger of ours (a UXGA frame over GigE, or a busy host), and free-run
+// or hardware-triggered cameras have a phase of their own. Shared by the cameras' indexers;
+// thread-safe.
+class SharedEpoch {
  public:
-  FreeRunEpoch(HostNs nominal, std::int64_t period_ns) : nominal_(nominal), period_ns_(period_ns) {}
+  SharedEpoch(HostNs nominal, std::int64_t period_ns) : nominal_(nominal), period_ns_(period_ns) {}
   // The epoch: the first call moves `nominal` by under half a period onto `exposure`'s phase.
   HostNs Fix(HostNs exposure);
 
@@ -32,8 +35,8 @@ class FreeRunEpoch {
 
 struct TriggerIndexOptions {
   HostNs studio_epoch;  // trigger 0's exposure, on the host clock
-  // Free-run: where set, the epoch comes from here instead (studio_epoch is ignored).
-  std::shared_ptr<FreeRunEpoch> free_run_epoch;
+  // Where set, the epoch comes from here instead (studio_epoch is ignored).
+  std::shared_ptr<SharedEpoch> shared_epoch;
   std::int64_t period_ns = 40'000'000;  // 25 Hz
   int frame_id_bits = 16;               // GigE Vision 1.x block ids
   bool frame_id_zero_is_invalid = true;

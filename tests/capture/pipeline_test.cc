@@ -41,6 +41,56 @@ class PipelineTest : public ::testing::TestWithParam<PipelineParam> {
   std::shared_ptr<const TakeReader> source_;
 };
 
+// The simulated sensor misses only a trigger within the previous one's exposure, and
+// stamps each frame at its trigger (its thread queues the triggers it has not exposed yet, so a
+// loaded host delays frames instead of losing them).
+TEST(SimCamera, MissesOnlyATriggerWithinTheExposureAndStampsFramesAtTheirTriggers) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("ensemble-simcamera-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  sim::SimOptions o;
+  o.scenario = "handshake";
+  o.frames = 2;
+  o.rig.camera_count = 1;
+  o.rig.width_px = 64;
+  o.rig.height_px = 48;
+  o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
+  ASSERT_TRUE(sim::RenderTakes(o, dir.string(), nullptr).ok());
+  std::shared_ptr<const TakeReader> take = TakeReader::Open(dir.string()).value();
+  sim::SimCameraClock clock;
+  clock.drift_ppm = 0;
+  auto camera = sim::SimCamera::Open(take, CameraId(0), CameraId(0), clock).value();
+  CameraSettings s;
+  s.width_px = 64;
+  s.height_px = 48;
+  s.trigger = TriggerMode::kSoftware;
+  ASSERT_TRUE(camera->Configure(s).ok());
+  ASSERT_TRUE(camera->Start().ok());
+  ASSERT_TRUE(camera->SoftwareTrigger().ok());
+  ASSERT_TRUE(camera->SoftwareTrigger().ok());  // within the 1 ms exposure: missed
+  EXPECT_EQ(camera->health().triggers_missed, 1);
+  std::vector<std::int64_t> triggered_ns;
+  for (int k = 0; k < 5; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(3));
+    triggered_ns.push_back(HostNow().ns());
+    ASSERT_TRUE(camera->SoftwareTrigger().ok());
+  }
+  std::vector<std::int64_t> device_ns;
+  for (int k = 0; k < 6; ++k) {
+    auto frame = camera->NextFrame(std::chrono::milliseconds(2000));
+    ASSERT_TRUE(frame.ok() && frame->has_value()) << "frame " << k;
+    device_ns.push_back((*frame)->meta.device_ns.ns());
+  }
+  EXPECT_FALSE(camera->NextFrame(std::chrono::milliseconds(50)).value().has_value());
+  EXPECT_EQ(camera->health().triggers_missed, 1);
+  for (int k = 1; k < 5; ++k) {  // the device clock (no drift) advances as the triggers did
+    const std::int64_t host_step = triggered_ns[k] - triggered_ns[k - 1];
+    EXPECT_NEAR(device_ns[k + 1] - device_ns[k], host_step, 500'000) << "frame " << k + 1;
+  }
+  ASSERT_TRUE(camera->Stop().ok());
+  fs::remove_all(dir);
+}
+
 TEST_P(PipelineTest, EveryFrameSetIsCompleteContiguousAndRecordedBitExactly) {
   std::vector<std::unique_ptr<Camera>> cameras;
   std::vector<CameraSettings> settings;

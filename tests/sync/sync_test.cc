@@ -1,5 +1,6 @@
 #include <random>
 #include <set>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -299,6 +300,41 @@ TEST(TriggerIndexer, EveryCameraNumbersTheSameExposureAlike) {
     EXPECT_LE(indexer.rebases(), c == 2 ? 1 : 0);
   }
   EXPECT_GT(checked, 8500);
+}
+
+// Software triggers at known times, and cameras whose reception latency floors straddle half a
+// period (19–23 ms at 25 Hz; a busy host reading UXGA frames): with the epoch fixed on the phase
+// of the first exposure numbered, every camera still numbers every exposure alike. The latency
+// is not known to the indexer (nominal_latency_ns 0), as in the capture pipeline.
+TEST(TriggerIndexer, CamerasWithLatenciesAroundHalfAPeriodNumberExposuresAlike) {
+  constexpr std::int64_t kPeriod = 40'000'000;
+  const HostNs nominal(1'765'000'000'000'000'000);
+  TriggerIndexOptions options;
+  options.studio_epoch = nominal;
+  options.period_ns = kPeriod;
+  options.shared_epoch = std::make_shared<SharedEpoch>(nominal, kPeriod);
+  const std::int64_t latency_floor_ns[4] = {21'000'000, 19'000'000, 23'000'000, 19'500'000};
+  std::mt19937 rng(4);
+  std::exponential_distribution<double> jitter(1.0 / 3e6);
+  std::vector<TriggerIndexer> indexers(4, TriggerIndexer(options));
+  std::vector<std::set<std::int64_t>> offsets(4);  // trigger index − exposure number
+  for (std::int64_t k = 0; k < 500; ++k) {
+    for (int c = 0; c < 4; ++c) {
+      const std::int64_t exposure_host = nominal.ns() + k * kPeriod + 150'000 * c;
+      FrameMeta meta;
+      meta.camera_frame_id = static_cast<std::uint64_t>(k + 1);
+      meta.device_ns =
+          DeviceNs(exposure_host - nominal.ns() + std::int64_t{1'000'000'000} * (c + 1));
+      meta.host_ns =
+          HostNs(exposure_host + latency_floor_ns[c] + static_cast<std::int64_t>(jitter(rng)));
+      if (const auto index = indexers[c].Assign(meta)) offsets[c].insert(index->value() - k);
+    }
+  }
+  for (int c = 0; c < 4; ++c) {
+    ASSERT_EQ(offsets[c].size(), 1u) << "camera " << c << " numbered exposures inconsistently";
+    EXPECT_EQ(*offsets[c].begin(), *offsets[0].begin()) << "camera " << c;
+    EXPECT_EQ(indexers[c].rebases(), 0) << "camera " << c;
+  }
 }
 
 }  // namespace
