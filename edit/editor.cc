@@ -325,7 +325,8 @@ Result<EditResult> RunEdit(const EditSpec& spec, const EditOptions& options) {
       choices[k].accepted.push_back(s.search.At(index));
       const RelativePlacement& p = choices[k].accepted.back();
       choices[k].misfit.push_back(spec.weights.gaze * c.GazeMisfit(p) +
-                                  spec.weights.contact_moment * c.ContactMomentMisfit(p));
+                                  spec.weights.contact_moment * c.ContactMomentMisfit(p) +
+                                  spec.weights.grip * c.GripMisfit(p));
     }
     report("search", static_cast<int>(k + 1), static_cast<int>(keys));
   }

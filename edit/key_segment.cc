@@ -42,6 +42,31 @@ Result<std::vector<std::vector<Eigen::Vector3f>>> CentresPerFrame(
   return out;
 }
 
+// Per frame, the centroid of the interest volume's voxels (nothing on a frame it keeps none of).
+std::vector<std::optional<Eigen::Vector3d>> CentroidPerFrame(
+    const std::vector<OccupancyGrid>& frames, const InterestVolume& interest) {
+  std::vector<std::optional<Eigen::Vector3d>> out(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const OccupancyGrid& occ = frames[f];
+    const bool labelled = occ.labels.size() == occ.occupied.size();
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (std::size_t n = 0; n < occ.occupied.size(); ++n) {
+      if (!interest.part_labels.empty() &&
+          (!labelled || !interest.part_labels.contains(occ.labels[n]))) {
+        continue;
+      }
+      const auto [i, j, k] = occ.grid.Unlinear(occ.occupied[n]);
+      const Eigen::Vector3d centre = occ.grid.Centre(i, j, k);
+      if (interest.box_in_world && !interest.box_in_world->contains(centre)) continue;
+      sum += centre;
+      ++count;
+    }
+    if (count > 0) out[f] = sum / count;
+  }
+  return out;
+}
+
 // The floor-plane angle from `from` to `to` against the direction `axis` (rad, wrapped), or
 // nothing when either is vertical.
 std::optional<double> BearingError(const Eigen::Vector3d& axis, const Eigen::Vector3d& from,
@@ -119,6 +144,10 @@ Result<KeySegmentConstraints> KeySegmentConstraints::Create(const ActorSegment& 
     ENSEMBLE_ASSIGN_OR_RETURN(ActionHistoryVolume second,
                               NonEmptyAhv(b.occupancy, spec.never_touch[n].second, which + " (B)"));
     k.never_touch_.emplace_back(std::move(first), std::move(second));
+  }
+  if (spec.type == InteractionType::kContactThroughout) {
+    k.part_centroids_a_ = CentroidPerFrame(a.occupancy, spec.interest_a);
+    k.part_centroids_b_ = CentroidPerFrame(b.occupancy, spec.interest_b);
   }
   k.gaze_a_ = a.gaze;
   k.gaze_b_ = b.gaze;
@@ -229,6 +258,18 @@ double KeySegmentConstraints::ContactMomentMisfit(const RelativePlacement& place
     sum += d * d;
   }
   return sum / static_cast<double>(spec_.contact_frames.size());
+}
+
+double KeySegmentConstraints::GripMisfit(const RelativePlacement& placement) const {
+  const FloorTransform t = PlaceB(pose_a_, pose_b_, placement);
+  double sum = 0;
+  int count = 0;
+  for (std::size_t f = 0; f < part_centroids_a_.size() && f < part_centroids_b_.size(); ++f) {
+    if (!part_centroids_a_[f] || !part_centroids_b_[f]) continue;
+    sum += (*part_centroids_a_[f] - t.Apply(*part_centroids_b_[f])).squaredNorm();
+    ++count;
+  }
+  return count == 0 ? 0 : sum / count;
 }
 
 }  // namespace ensemble::edit

@@ -6,6 +6,7 @@
 // captured pose. Each actor's pose is its body AHV's root on the floor and its mean gaze facing.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -75,6 +76,12 @@ class KeySegmentConstraints {
   // mean squared difference (frames²); 0 without contact frames, τ² when they never meet.
   double ContactMomentMisfit(const RelativePlacement& placement) const;
 
+  // For parts in contact throughout (0&0a, a handshake): the mean over frames of the squared
+  // distance (m²) between the interest volumes' centroids at `placement`. 0 for other types. Not
+  // a constraint: the parts touch over a range of placements (hands slide along each other), and
+  // a grip holds where the parts meet, not at the range's end.
+  double GripMisfit(const RelativePlacement& placement) const;
+
  private:
   KeySegmentConstraints() = default;
   InteractionCheck TypeCheck(const FloorTransform& b_moved) const;
@@ -83,6 +90,8 @@ class KeySegmentConstraints {
   ActionHistoryVolume body_a_, body_b_, part_a_, part_b_;
   std::vector<std::pair<ActionHistoryVolume, ActionHistoryVolume>> never_touch_;
   std::vector<GazeCone> gaze_a_, gaze_b_;
+  // Per frame, the interest volumes' centroids (0&0a only), each in its own take.
+  std::vector<std::optional<Eigen::Vector3d>> part_centroids_a_, part_centroids_b_;
   // Per frame, the visible volume's voxel centres (for the visibility test).
   std::vector<std::vector<Eigen::Vector3f>> body_centres_a_, body_centres_b_;
   FloorPose pose_a_, pose_b_;

@@ -205,6 +205,7 @@ void ReadWeights(yaml::Document& doc, yaml::MapReader& top, EditWeights* w) {
   reader.Optional("prior", &w->prior, "a number (per square metre)");
   reader.Optional("gaze", &w->gaze, "a number (per square radian)");
   reader.Optional("contact_moment", &w->contact_moment, "a number (per square frame)");
+  reader.Optional("grip", &w->grip, "a number (per square metre)");
   reader.Finish();
   if (reader.valid()) {
     if (Status s = w->Validate(); !s.ok()) doc.AddErrorAt("weights", "weights: " + s.message());
@@ -469,7 +470,8 @@ void CheckOrder(yaml::Document& doc, const std::vector<SegmentRead>& segments) {
 Status EditWeights::Validate() const {
   const std::pair<double, const char*> non_negative[] = {
       {lambda, "lambda"}, {delta, "delta"}, {alpha, "alpha"},
-      {prior, "prior"},   {gaze, "gaze"},   {contact_moment, "contact_moment"}};
+      {prior, "prior"},   {gaze, "gaze"},   {contact_moment, "contact_moment"},
+      {grip, "grip"}};
   for (const auto& [value, name] : non_negative) {
     if (!(std::isfinite(value) && value >= 0)) {
       return InvalidArgument(std::string(name) + " must be a finite number >= 0, got " +

@@ -13,7 +13,7 @@
 //     levels: 3
 //   weights: {lambda: 1, delta: 0.5, alpha: 100, v_k_m_per_frame: 0.02,
 //             r_k_rad_per_frame: 0.02, heading_step_deg: 1, prior: 0.1, gaze: 10,
-//             contact_moment: 0.01}
+//             contact_moment: 0.01, grip: 100}
 //   key_segments:
 //     - name: handshake
 //       type: "0&0b"                 # or its alias (touch; contact is 0&0a), "0&+" when B acts
@@ -106,10 +106,12 @@ struct EditWeights {
   // Eq. 26 does not choose among a key segment's accepted samples when it has no neighbour.
   // Terms of ours do (edit/inter_key.h): the gaze misfit (per rad²: each actor's gaze against
   // the line to the other's eyes), the contact-moment misfit (per frame²: the parts first meet
-  // away from contact_frame_A/_B), and a pull towards the baseline's relative position (m⁻²).
+  // away from contact_frame_A/_B), the grip misfit (per m²: for 0&0a, the parts' centroids
+  // apart), and a pull towards the baseline's relative position (m⁻²).
   double prior = 0.1;
   double gaze = 10.0;
   double contact_moment = 0.01;
+  double grip = 100.0;
 
   Status Validate() const;
 };

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <numbers>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -27,11 +28,11 @@ const auto* const kRemoveTakes = ::testing::AddGlobalTestEnvironment(new RemoveT
 
 class EditScenario : public ::testing::TestWithParam<std::string> {};
 
-// Every scenario and seed: the truth satisfies every constraint; from a baseline 0.2 m and 10°
-// off, every key segment's constraints hold in the output, the chosen facings come within two
-// finest steps of the truth's and the dynamics are kept (within the paper's Table 4 figures);
-// baselines 0.3 m or 20° off violate some constraint. How near the chosen distance comes to the
-// truth is measured by bench/edit/edit_bench.
+// Every scenario and seed: the truth satisfies every constraint; from baselines 0.3 m off in four
+// directions and 20° off, every key segment's constraints hold in the output, the chosen
+// placement comes within two finest steps of the truth on every axis and the dynamics are kept
+// (within the paper's Table 4 figures); baselines 0.3 m or 20° off violate some constraint.
+// bench/edit/edit_bench --baselines measures the choice from eight such baselines.
 TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
   const std::string scenario = GetParam();
   for (std::uint32_t seed : {1u, 2u, 3u}) {
@@ -46,23 +47,26 @@ TEST_P(EditScenario, ConstraintsHoldAndDynamicsAreKept) {
       EXPECT_TRUE(k.baseline_satisfied)
           << k.name << " at the truth " << Text(k.baseline) << ": " << k.baseline_failed;
     }
-    const auto edited = RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.2, 10)));
-    ASSERT_TRUE(edited.ok()) << edited.status().ToString();
-    for (const KeySegmentOutcome& e : edited->key_segments)
-      EXPECT_TRUE(e.constraints_satisfied) << e.name << ": " << e.failed;
-    for (const DynamicsMetrics* m : {&edited->metrics_a, &edited->metrics_b}) {
-      EXPECT_LT(std::abs(m->avg_dotv), 2.0) << "mm/frame";
-      EXPECT_LT(m->avg_dorv, 0.25) << "deg/frame";
-    }
-    for (std::size_t k = 0; k < edited->key_segments.size(); ++k) {
-      // The gaze misfit decides the facings: they come within two finest steps of the truth's.
-      const RelativePlacement& got = edited->key_segments[k].chosen;
-      const RelativePlacement& want = truth->key_segments[k].baseline;
-      const PlacementSpace& space = at_truth.key_segments[k].search;
-      EXPECT_LE(std::abs(WrapAngle(got.theta_a_rad - want.theta_a_rad)), 2 * space.theta_a_rad.step)
-          << edited->key_segments[k].name << " chose " << Text(got) << ", truth " << Text(want);
-      EXPECT_LE(std::abs(WrapAngle(got.theta_b_rad - want.theta_b_rad)), 2 * space.theta_b_rad.step)
-          << edited->key_segments[k].name << " chose " << Text(got) << ", truth " << Text(want);
+    for (int b = 0; b < 4; ++b) {
+      const double direction_rad = 0.7 + b * std::numbers::pi / 2, yaw_deg = b % 2 ? -20.0 : 20.0;
+      SCOPED_TRACE("baseline 0.3 m towards " + std::to_string(direction_rad) + " rad, " +
+                   std::to_string(yaw_deg) + "°");
+      const auto edited =
+          RunEdit(SpecAt(scenario, takes, Off(takes, at_truth, 0.3, yaw_deg, direction_rad)));
+      ASSERT_TRUE(edited.ok()) << edited.status().ToString();
+      for (const KeySegmentOutcome& e : edited->key_segments)
+        EXPECT_TRUE(e.constraints_satisfied) << e.name << ": " << e.failed;
+      for (const DynamicsMetrics* m : {&edited->metrics_a, &edited->metrics_b}) {
+        EXPECT_LT(std::abs(m->avg_dotv), 2.0) << "mm/frame";
+        EXPECT_LT(m->avg_dorv, 0.25) << "deg/frame";
+      }
+      for (std::size_t k = 0; k < edited->key_segments.size(); ++k) {
+        // The misfits (gaze, contact moment, grip) decide, not the baseline.
+        const RelativePlacement& got = edited->key_segments[k].chosen;
+        const RelativePlacement& want = truth->key_segments[k].baseline;
+        EXPECT_LE(StepsFrom(got, want, at_truth.key_segments[k].search), 2.0)
+            << edited->key_segments[k].name << " chose " << Text(got) << ", truth " << Text(want);
+      }
     }
     for (const auto& [shift_m, yaw_deg] : {std::pair{0.3, 0.0}, std::pair{0.0, 20.0}}) {
       const auto off =

@@ -114,6 +114,35 @@ TEST(KeySegment, TheContactMomentMisfitIsLeastAtTheTruth) {
   EXPECT_FALSE(KeySegmentConstraints::Create(s.a, s.b, s.spec).ok());
 }
 
+// The handshake's hands touch from 4 cm closer than the truth to 12 cm farther (they slide along
+// each other): the grip misfit is least within a centimetre or two of the truth, and it is 0 for
+// a type whose parts are not held throughout.
+TEST(KeySegment, TheGripMisfitIsLeastNearTheTruth) {
+  const SeparateSegment s = Capture("handshake", 0);
+  const KeySegmentConstraints k = KeySegmentConstraints::Create(s.a, s.b, s.spec).value();
+  const RelativePlacement truth = TruePlacement(k, s.b_true);
+  double least = 1e9, least_at_cm = 0;
+  for (int cm = -4; cm <= 12; ++cm) {
+    RelativePlacement p = truth;
+    p.distance_m += cm * 0.01;
+    ASSERT_TRUE(k.Test(p).satisfied) << cm << " cm: " << k.Test(p).failed;
+    if (k.GripMisfit(p) < least) {
+      least = k.GripMisfit(p);
+      least_at_cm = cm;
+    }
+  }
+  RelativePlacement far = truth;
+  far.distance_m += 0.12;
+  std::printf("grip misfit: truth %.5f, least %.5f m² at %+.0f cm, 12 cm farther %.5f m²\n",
+              k.GripMisfit(truth), least, least_at_cm, k.GripMisfit(far));
+  EXPECT_LE(std::abs(least_at_cm), 2.0);
+  EXPECT_GE(k.GripMisfit(far), 4 * k.GripMisfit(truth));
+  const SeparateSegment high_five = Capture("highfive", 0);
+  const KeySegmentConstraints h =
+      KeySegmentConstraints::Create(high_five.a, high_five.b, high_five.spec).value();
+  EXPECT_EQ(h.GripMisfit(TruePlacement(h, high_five.b_true)), 0.0);
+}
+
 TEST(KeySegment, BadSegmentsAreRefusedWithTheReason) {
   SeparateSegment s = Capture("highfive", 0);
   KeySegmentSpec spec = s.spec;

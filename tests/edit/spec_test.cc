@@ -89,7 +89,7 @@ search:
   theta_b_deg: [-20, 20, 4]
   levels: 4
 weights: {lambda: 2, delta: 0.25, alpha: 50, v_k_m_per_frame: 0.03, r_k_rad_per_frame: 0.01,
-          heading_step_deg: 2, prior: 0, gaze: 3}
+          heading_step_deg: 2, prior: 0, gaze: 3, contact_moment: 0.5, grip: 20}
 key_segments:
   - name: handshake
     type: "0&0b"
@@ -142,6 +142,8 @@ key_segments:
   EXPECT_EQ(spec.weights.r_k_rad_per_frame, 0.01);
   EXPECT_EQ(spec.weights.heading_step_deg, 2);
   EXPECT_EQ(spec.weights.prior, 0);
+  EXPECT_EQ(spec.weights.contact_moment, 0.5);
+  EXPECT_EQ(spec.weights.grip, 20);
 
   ASSERT_EQ(spec.key_segments.size(), 3u);
   const KeySegmentEdit& k0 = spec.key_segments[0];
@@ -391,6 +393,9 @@ key_segments:
   EXPECT_TRUE(w.Validate().ok());
   w.heading_step_deg = 0;
   EXPECT_THAT(w.Validate().message(), HasSubstr("heading_step_deg"));
+  w = EditWeights();
+  w.grip = -1;
+  EXPECT_THAT(w.Validate().message(), HasSubstr("grip must be a finite number >= 0"));
   w = {};
   w.v_k_m_per_frame = 0;
   EXPECT_THAT(w.Validate().message(), HasSubstr("v_k_m_per_frame must be a finite number > 0"));
