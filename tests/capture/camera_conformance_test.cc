@@ -20,6 +20,7 @@
 #include "sync/frame_id.h"
 #include "tests/capture/fake_gige.h"
 #include "tests/capture/fake_v4l2.h"
+#include "tests/capture/playable_take.h"
 
 namespace ensemble::capture {
 namespace {
@@ -48,14 +49,8 @@ Result<std::pair<std::unique_ptr<Camera>, CameraSettings>> OpenSim() {
   static const std::string dir = [] {
     const auto& path = temp.path;
     std::filesystem::remove_all(path);
-    sim::SimOptions o;
-    o.scenario = "kungfu";
-    o.frames = 4;
-    o.rig.camera_count = 2;
-    o.rig.width_px = 320;
-    o.rig.height_px = 240;
-    o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
-    const auto summary = sim::RenderTakes(o, path.string(), nullptr);
+    const auto summary = sim::RenderTakes(ensemble::testing::PlayableTake("kungfu", 4, 2, 320, 240),
+                                          path.string(), nullptr);
     return summary.ok() ? path.string() : std::string();
   }();
   if (dir.empty()) return Internal("could not render the conformance take");

@@ -10,6 +10,7 @@
 
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
+#include "tests/capture/playable_take.h"
 
 namespace ensemble::capture {
 namespace {
@@ -24,14 +25,10 @@ class PipelineTest : public ::testing::TestWithParam<PipelineParam> {
   void SetUp() override {
     base_ = fs::temp_directory_path() / ("ensemble-pipeline-" + std::to_string(::getpid()));
     fs::remove_all(base_);
-    sim::SimOptions o;
-    o.scenario = "handshake";
-    o.frames = 5;
-    o.rig.camera_count = kCameras;
-    o.rig.width_px = 320;
-    o.rig.height_px = 240;
-    o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
-    ASSERT_TRUE(sim::RenderTakes(o, (base_ / "source").string(), nullptr).ok());
+    ASSERT_TRUE(
+        sim::RenderTakes(ensemble::testing::PlayableTake("handshake", 5, kCameras, 320, 240),
+                         (base_ / "source").string(), nullptr)
+            .ok());
     source_ = TakeReader::Open((base_ / "source").string()).value();
   }
   void TearDown() override { fs::remove_all(base_); }
@@ -48,14 +45,9 @@ TEST(SimCamera, MissesOnlyATriggerWithinTheExposureAndStampsFramesAtTheirTrigger
   const fs::path dir =
       fs::temp_directory_path() / ("ensemble-simcamera-" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  sim::SimOptions o;
-  o.scenario = "handshake";
-  o.frames = 2;
-  o.rig.camera_count = 1;
-  o.rig.width_px = 64;
-  o.rig.height_px = 48;
-  o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
-  ASSERT_TRUE(sim::RenderTakes(o, dir.string(), nullptr).ok());
+  ASSERT_TRUE(sim::RenderTakes(ensemble::testing::PlayableTake("handshake", 2, 1, 64, 48),
+                               dir.string(), nullptr)
+                  .ok());
   std::shared_ptr<const TakeReader> take = TakeReader::Open(dir.string()).value();
   sim::SimCameraClock clock;
   clock.drift_ppm = 0;

@@ -18,6 +18,7 @@
 #include "simulators/sim_camera.h"
 #include "simulators/studio_sim.h"
 #include "simulators/trigger_box_sim.h"
+#include "tests/capture/playable_take.h"
 
 namespace ensemble::sync {
 namespace {
@@ -89,14 +90,9 @@ TEST(TriggerBox, AStudioCapturedOnItsPulsesHasOneCompleteSetPerPulse) {
   const fs::path dir =
       fs::temp_directory_path() / ("ensemble-trigger-box-" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  sim::SimOptions o;
-  o.scenario = "kungfu";
-  o.frames = 3;
-  o.rig.camera_count = 4;
-  o.rig.width_px = 160;
-  o.rig.height_px = 120;
-  o.write_silhouettes = o.write_occupancy = o.write_meshes = false;
-  ASSERT_TRUE(sim::RenderTakes(o, (dir / "src").string(), nullptr).ok());
+  ASSERT_TRUE(sim::RenderTakes(ensemble::testing::PlayableTake("kungfu", 3, 4, 160, 120),
+                               (dir / "src").string(), nullptr)
+                  .ok());
   std::shared_ptr<const TakeReader> source = TakeReader::Open((dir / "src").string()).value();
 
   std::vector<std::unique_ptr<capture::Camera>> cameras;
