@@ -12,28 +12,39 @@ namespace ensemble::edit {
 
 namespace {
 
+// Calls `visit(centre)` for each voxel of `occ` in the interest volume, from the top down (linear
+// order runs up z). The labels must be there when the volume names parts.
+template <typename Visit>
+void ForEachCentreIn(const OccupancyGrid& occ, const InterestVolume& interest, Visit visit) {
+  const VoxelGridSpec& g = occ.grid;
+  for (std::size_t n = occ.occupied.size(); n-- > 0;) {
+    if (!interest.part_labels.empty() && !interest.part_labels.contains(occ.labels[n])) continue;
+    const auto [i, j, k] = g.Unlinear(occ.occupied[n]);
+    const Eigen::Vector3d centre = g.Centre(i, j, k);
+    if (interest.box_in_world && !interest.box_in_world->contains(centre)) continue;
+    visit(centre);
+  }
+}
+
+bool LacksLabels(const OccupancyGrid& occ, const InterestVolume& interest) {
+  return !interest.part_labels.empty() && occ.labels.size() != occ.occupied.size();
+}
+
 Result<std::vector<std::vector<Eigen::Vector3f>>> CentresPerFrame(
     const std::vector<OccupancyGrid>& frames, const InterestVolume& interest,
     const std::string& what) {
   ENSEMBLE_RETURN_IF_ERROR(interest.Validate());
   std::vector<std::vector<Eigen::Vector3f>> out(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    const OccupancyGrid& occ = frames[f];
-    const VoxelGridSpec& g = occ.grid;
-    if (!interest.part_labels.empty() && occ.labels.size() != occ.occupied.size()) {
+    if (LacksLabels(frames[f], interest)) {
       return InvalidArgument(what + " names parts, but frame " + std::to_string(f) +
                              " has no part labels");
     }
-    out[f].reserve(occ.occupied.size());
-    // From the top down (linear order runs up z): a gazing cone from eye height finds the other's
-    // body within a few thousand centres instead of after the legs (tens of thousands at 1 cm).
-    for (std::size_t n = occ.occupied.size(); n-- > 0;) {
-      if (!interest.part_labels.empty() && !interest.part_labels.contains(occ.labels[n])) continue;
-      const auto [i, j, k] = g.Unlinear(occ.occupied[n]);
-      const Eigen::Vector3d centre = g.Centre(i, j, k);
-      if (interest.box_in_world && !interest.box_in_world->contains(centre)) continue;
-      out[f].push_back(centre.cast<float>());
-    }
+    out[f].reserve(frames[f].occupied.size());
+    // From the top down: a gazing cone from eye height finds the other's body within a few
+    // thousand centres instead of after the legs (tens of thousands at 1 cm).
+    ForEachCentreIn(frames[f], interest,
+                    [&](const Eigen::Vector3d& centre) { out[f].push_back(centre.cast<float>()); });
     if (out[f].empty()) {
       return InvalidArgument(what + " is empty at frame " + std::to_string(f) +
                              ": no voxel lies in it, so it cannot be seen");
@@ -47,21 +58,13 @@ std::vector<std::optional<Eigen::Vector3d>> CentroidPerFrame(
     const std::vector<OccupancyGrid>& frames, const InterestVolume& interest) {
   std::vector<std::optional<Eigen::Vector3d>> out(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    const OccupancyGrid& occ = frames[f];
-    const bool labelled = occ.labels.size() == occ.occupied.size();
+    if (LacksLabels(frames[f], interest)) continue;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     int count = 0;
-    for (std::size_t n = 0; n < occ.occupied.size(); ++n) {
-      if (!interest.part_labels.empty() &&
-          (!labelled || !interest.part_labels.contains(occ.labels[n]))) {
-        continue;
-      }
-      const auto [i, j, k] = occ.grid.Unlinear(occ.occupied[n]);
-      const Eigen::Vector3d centre = occ.grid.Centre(i, j, k);
-      if (interest.box_in_world && !interest.box_in_world->contains(centre)) continue;
+    ForEachCentreIn(frames[f], interest, [&](const Eigen::Vector3d& centre) {
       sum += centre;
       ++count;
-    }
+    });
     if (count > 0) out[f] = sum / count;
   }
   return out;
