@@ -38,19 +38,6 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-struct GazeFlags {
-  std::string take_dir;
-  std::string recon_dir;
-  std::string calib_path;
-  std::string out_dir;
-  std::int64_t first = 0;
-  std::int64_t last = -1;
-  int step = 1;
-  std::string straight_ahead = "0-19";
-  double px_per_mm = 4;
-  std::string iris_depth = "eyeball";
-};
-
 int Fail(const Status& status) {
   std::cerr << "ensemble gaze: " << status.message() << "\n";
   return status.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
@@ -80,7 +67,9 @@ Status WriteAtomically(const nlohmann::json& j, const fs::path& path) {
   return Status::Ok();
 }
 
-int Run(const GazeFlags& flags) {
+}  // namespace
+
+int RunGaze(const GazeFlags& flags) {
   const Clock::time_point start = Clock::now();
   // Flags first: nothing is read before they are known good.
   if (flags.step < 1)
@@ -189,9 +178,11 @@ int Run(const GazeFlags& flags) {
   auto last_print = start - std::chrono::seconds(10);
   const auto run_start = Clock::now();
 
+  std::vector<gaze::FaceHint> hints;  // the last observed frame's faces
   auto observe = [&](std::int64_t f) {
     const Clock::time_point t0 = Clock::now();
-    Observed out = ObserveTakeFrame(**reader, cameras, *meshes, *estimator, &take_actors, f);
+    Observed out =
+        ObserveTakeFrame(**reader, cameras, *meshes, *estimator, &take_actors, f, &hints);
     if (out.read_s) read_s.push_back(*out.read_s);
     if (!out.status.ok()) return out;
     times.push_back(out.observation.times);
@@ -364,8 +355,6 @@ int Run(const GazeFlags& flags) {
   return kExitOk;
 }
 
-}  // namespace
-
 void RegisterGazeCommand(CLI::App& app, RunFn* run) {
   auto flags = std::make_shared<GazeFlags>();
   CLI::App* cmd = app.add_subcommand(
@@ -403,7 +392,7 @@ void RegisterGazeCommand(CLI::App& app, RunFn* run) {
                   "The iris centre in 3D: eyeball (on the eyeball sphere) or surface (on the face "
                   "surface, the paper's)")
       ->capture_default_str();
-  cmd->callback([run, flags] { *run = [flags] { return Run(*flags); }; });
+  cmd->callback([run, flags] { *run = [flags] { return RunGaze(*flags); }; });
 }
 
 }  // namespace ensemble::apps

@@ -170,8 +170,10 @@ void RegisterSimCommand(CLI::App& app, RunFn* run) {
   render->add_option("--frames", o.frames, "Frames per take (0: the whole scenario)")
       ->capture_default_str();
   render
-      ->add_option("--frame-step", o.frame_step,
-                   "Board scenes: render every N-th frame of the board's path (a lighter take)")
+      ->add_option(
+          "--frame-step", o.frame_step,
+          "Render every N-th frame only, at the studio rate / N (a lighter take of the same "
+          "board path or performance: frame i is the full take's frame i x N)")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   render->add_option("--scene", flags->scene,

@@ -180,7 +180,7 @@ TakeActors ChooseTakeActors(const std::string& take_dir, const TakeManifest& man
 
 Observed ObserveTakeFrame(const TakeReader& reader, const std::vector<const Camera*>& cameras,
                           const GazeMeshSource& meshes, gaze::GazeEstimator& estimator,
-                          TakeActors* actors, std::int64_t f) {
+                          TakeActors* actors, std::int64_t f, std::vector<gaze::FaceHint>* hints) {
   const Clock::time_point t0 = Clock::now();
   Observed out;
   Result<TriangleMesh> mesh = meshes.Load(f);
@@ -202,12 +202,13 @@ Observed ObserveTakeFrame(const TakeReader& reader, const std::vector<const Came
     out.status = NotFound("no camera has frame " + std::to_string(f));
     return out;
   }
-  Result<gaze::FrameObservation> observed = estimator.Observe(*mesh, views);
+  Result<gaze::FrameObservation> observed = estimator.Observe(*mesh, views, *hints);
   if (!observed.ok()) {
     out.status = observed.status();
     return out;
   }
   out.observation = std::move(*observed);
+  *hints = gaze::FaceHintsOf(out.observation);
   const auto& faces = out.observation.faces;
   // Faces to actors.
   if (actors->naming == "truth") {
@@ -433,10 +434,11 @@ Result<LiveGazeCalibration> MakeLiveGazeCalibration(const LiveGazeCalibrationFla
   ENSEMBLE_ASSIGN_OR_RETURN(gaze::GazeEstimator estimator, gaze::GazeEstimator::Create(options));
   std::vector<std::int64_t> ahead_frames;
   for (std::int64_t f = range.first; f <= ahead_last; ++f) ahead_frames.push_back(f);
+  std::vector<gaze::FaceHint> hints;
   GazeActorCalibration calibrated = CalibrateGazeActors(
       ahead_frames,
       [&](std::int64_t f) {
-        return ObserveTakeFrame(*reader, cameras, meshes, estimator, &actors, f);
+        return ObserveTakeFrame(*reader, cameras, meshes, estimator, &actors, f, &hints);
       },
       [&](std::int64_t f, const Observed& o) {
         if (o.status.ok()) {
@@ -480,6 +482,7 @@ reconstruct::JobFunction MakeGazeJobFunction(
   struct State {
     std::mutex mutex;
     std::optional<gaze::GazeEstimator> estimator;
+    std::vector<gaze::FaceHint> hints;  // the last frame set's faces
   };
   auto state = std::make_shared<State>();
   return [reconstructor, calibration, options,
@@ -502,7 +505,8 @@ reconstruct::JobFunction MakeGazeJobFunction(
       state->estimator.emplace(std::move(e));
     }
     ENSEMBLE_ASSIGN_OR_RETURN(const gaze::FrameObservation observed,
-                              state->estimator->Observe(r.mesh, views));
+                              state->estimator->Observe(r.mesh, views, state->hints));
+    state->hints = gaze::FaceHintsOf(observed);
     const Clock::time_point t_identity = Clock::now();
 
     // Faces to actors: each calibrated actor's reference registered on each face; the pairs

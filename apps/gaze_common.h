@@ -32,6 +32,21 @@
 
 namespace ensemble::apps {
 
+// `ensemble gaze`'s flags (see its --help), and the command itself: OUT/gaze.json of a take.
+struct GazeFlags {
+  std::string take_dir;
+  std::string recon_dir;
+  std::string calib_path;
+  std::string out_dir;
+  std::int64_t first = 0;
+  std::int64_t last = -1;
+  int step = 1;
+  std::string straight_ahead = "0-19";
+  double px_per_mm = 4;
+  std::string iris_depth = "eyeball";
+};
+int RunGaze(const GazeFlags& flags);  // an exit code (apps/commands.h); progress on stderr
+
 // "FIRST-LAST", both frame numbers, FIRST <= LAST; errors name `flag`.
 Result<std::pair<std::int64_t, std::int64_t>> ParseFrameRange(const std::string& text,
                                                               const std::string& flag);
@@ -80,10 +95,12 @@ struct Observed {
 
 // Frame `frame` of `reader` observed with `estimator`: its mesh from `meshes`, a view per camera
 // of `cameras` that has the frame (Bayer demosaiced), faces assigned to `actors` (which grows
-// when faces are named by order).
+// when faces are named by order). `hints` (the previous frame's faces, or empty) narrow the
+// face search and are replaced by this frame's faces.
 Observed ObserveTakeFrame(const TakeReader& reader, const std::vector<const Camera*>& cameras,
                           const GazeMeshSource& meshes, gaze::GazeEstimator& estimator,
-                          TakeActors* actors, std::int64_t frame);
+                          TakeActors* actors, std::int64_t frame,
+                          std::vector<gaze::FaceHint>* hints);
 
 // One actor's eyeball models: calibrated, or the typical eyeball standing in (`message` why).
 struct ActorEyeballs {

@@ -44,6 +44,42 @@ bool GazeCone::Contains(const Eigen::Vector3d& p) const {
   return ConeTest(*this).Contains(p);
 }
 
+Result<int> FillGazeGaps(const std::vector<char>& has_gaze, std::vector<GazeCone>* cones) {
+  const int n = static_cast<int>(cones->size());
+  if (static_cast<int>(has_gaze.size()) != n) {
+    return InvalidArgument("FillGazeGaps: " + std::to_string(has_gaze.size()) + " flags for " +
+                           std::to_string(n) + " cones");
+  }
+  int filled = 0, before = -1;
+  for (int f = 0; f < n; ++f) {
+    if (has_gaze[f]) {
+      before = f;
+      continue;
+    }
+    int after = f + 1;
+    while (after < n && !has_gaze[after]) ++after;
+    if (before < 0 && after >= n) return FailedPrecondition("no frame has a gaze");
+    for (int g = f; g < after; ++g, ++filled) {
+      GazeCone& cone = (*cones)[g];
+      if (before < 0 || after >= n) {
+        cone = (*cones)[before < 0 ? after : before];
+        continue;
+      }
+      const GazeCone& a = (*cones)[before];
+      const GazeCone& b = (*cones)[after];
+      const double w = static_cast<double>(g - before) / (after - before);
+      cone = a;
+      cone.apex_in_world = (1 - w) * a.apex_in_world + w * b.apex_in_world;
+      const Eigen::Vector3d axis =
+          (1 - w) * a.axis_in_world.normalized() + w * b.axis_in_world.normalized();
+      // Opposite axes have no direction between them: the nearer (on a tie the earlier) stands.
+      cone.axis_in_world = axis.norm() > 1e-6 ? axis : (w <= 0.5 ? a : b).axis_in_world;
+    }
+    f = after - 1;
+  }
+  return filled;
+}
+
 Result<OccupancyGrid> GazeConeOccupancy(const VoxelGridSpec& grid, const GazeCone& cone) {
   ENSEMBLE_RETURN_IF_ERROR(grid.Validate());
   ENSEMBLE_RETURN_IF_ERROR(cone.Validate());

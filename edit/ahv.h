@@ -52,6 +52,12 @@ struct GazeCone {
   bool Contains(const Eigen::Vector3d& p_in_world) const;
 };
 
+// Fills the cones of frames without a gaze (`has_gaze[f]` false, e.g. `ensemble gaze` output
+// with confidence 0 or a frame it did not process): between two frames with a gaze, the apex
+// and the axis's direction interpolated linearly; before the first or after the last, that
+// frame's cone. Returns how many cones were filled; fails when no frame has a gaze.
+Result<int> FillGazeGaps(const std::vector<char>& has_gaze, std::vector<GazeCone>* cones);
+
 // A cone's containment test with its constants computed once, for loops over many points.
 class ConeTest {
  public:

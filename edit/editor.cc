@@ -34,7 +34,7 @@ struct TakeData {
   std::string name;
   std::vector<OccupancyGrid> occupancy;
   std::vector<GazeCone> gaze;
-  int gaze_frames_held = 0;  // frames without a confident gaze, given their nearest one's
+  int gaze_frames_held = 0;  // frames without a confident gaze, filled by FillGazeGaps
   std::vector<FloorPose> pose;
   std::map<std::string, std::uint8_t> part_labels;
   int frame_count() const { return static_cast<int>(occupancy.size()); }
@@ -125,26 +125,14 @@ Result<TakeData> LoadTake(const TakeInputs& in, const std::string& name, int thr
     return InvalidArgument("take " + name + "'s gaze '" + in.gaze_path +
                            "' is not the simulator's truth.json: " + e.what());
   }
-  // A frame without a gaze takes the nearest frame's that has one (the earlier one on a tie).
-  std::vector<int> nearest(confident.size(), -1);
-  for (int f = 0, last = -1; f < static_cast<int>(confident.size()); ++f) {
-    if (confident[f]) last = f;
-    nearest[f] = last;
-  }
-  for (int f = static_cast<int>(confident.size()) - 1, next = -1; f >= 0; --f) {
-    if (confident[f]) next = f;
-    if (next >= 0 && (nearest[f] < 0 || next - f < f - nearest[f])) nearest[f] = next;
-  }
-  if (!confident.empty() && nearest.front() < 0) {
+  // A frame without a gaze takes one between its neighbours' (FillGazeGaps).
+  Result<int> filled = FillGazeGaps(confident, &take.gaze);
+  if (!filled.ok()) {
     return InvalidArgument("take " + name + "'s gaze '" + in.gaze_path +
                            "' has no frame with a gaze (confidence 0 throughout): check `ensemble "
                            "gaze`'s output, or give the take's truth.json");
   }
-  for (std::size_t f = 0; f < confident.size(); ++f) {
-    if (confident[f]) continue;
-    take.gaze[f] = take.gaze[nearest[f]];
-    ++take.gaze_frames_held;
-  }
+  take.gaze_frames_held = *filled;
   // Poses: the body's centroid on the floor, the gaze's facing (the previous one where the gaze
   // is vertical).
   for (int f = 0; f < take.frame_count(); ++f) {

@@ -63,8 +63,8 @@ struct EditResult {
   DynamicsMetrics metrics_a, metrics_b;
   double seconds_load = 0, seconds_search = 0, seconds_optimize = 0;
   std::int64_t tests_run = 0;
-  // Frames of each take whose gaze had confidence 0 (`ensemble gaze` output) and that took the
-  // nearest frame's gazing cone instead.
+  // Frames of each take whose gaze had confidence 0 (`ensemble gaze` output) and that took a
+  // cone interpolated between their neighbours' instead (FillGazeGaps).
   int gaze_frames_held_a = 0, gaze_frames_held_b = 0;
 };
 

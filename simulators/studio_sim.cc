@@ -57,10 +57,6 @@ Status SimOptions::Validate() const {
   }
   if (frames < 0 || frames > 100000) return InvalidArgument("frames must be in 0..100000");
   if (frame_step < 1 || frame_step > 1000) return InvalidArgument("frame_step must be in 1..1000");
-  if (frame_step > 1 && s->kind == SceneKind::kInteraction) {
-    return InvalidArgument(
-        "frame_step applies to board scenes; interactions play at the studio rate");
-  }
   if (!(voxel_m >= 0.002 && voxel_m <= 0.2))
     return InvalidArgument("voxel size must be in [0.002, 0.2] m");
   ENSEMBLE_RETURN_IF_ERROR(rig.Validate());
@@ -108,7 +104,8 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
     CaptureOffset& o = plan.offsets[actor];
     if (options.given_offsets[actor]) {
       o = *options.given_offsets[actor];
-      plan.frame_count = frames_for(o);
+      plan.frame_step = options.frame_step;
+      plan.frame_count = (frames_for(o) + plan.frame_step - 1) / plan.frame_step;
       plans.push_back(plan);
       continue;
     }
@@ -126,7 +123,8 @@ std::vector<TakePlan> PlanTakes(const Scenario& scenario, const SimOptions& opti
     o.offset_s = unit(rng);
     o.lead_s = 1.0 + o.offset_s;  // a second of standing still before, so offsets stay >= 0
     o.speed = 1.0 + 0.15 * unit(rng);
-    plan.frame_count = frames_for(o);
+    plan.frame_step = options.frame_step;
+    plan.frame_count = (frames_for(o) + plan.frame_step - 1) / plan.frame_step;
     plans.push_back(plan);
   }
   return plans;
@@ -446,8 +444,8 @@ Result<RenderSummary> RenderTakes(const SimOptions& options, const std::string& 
       for (int actor : plan.actors) {
         const CaptureOffset& o = plan.offsets[actor];
         auto take_frame = [&](int scenario_frame) {
-          return static_cast<int>(
-              std::lround(o.TakeTime(scenario_frame / scenario.fps) * scenario.fps));
+          return static_cast<int>(std::lround(o.TakeTime(scenario_frame / scenario.fps) *
+                                              scenario.fps / plan.frame_step));
         };
         seg[actor == 0 ? "take_frames_A" : "take_frames_B"] = {take_frame(k.start_frame),
                                                                take_frame(k.end_frame)};

@@ -51,15 +51,16 @@ struct TakePlan {
   std::vector<int> actors;  // which actors appear (0 = A, 1 = B)
   std::array<CaptureOffset, 2> offsets;
   int frame_count = 0;
-  int frame_step = 1;  // take frame i shows scenario frame i × frame_step (board scenes)
+  int frame_step = 1;  // take frame i is the full-rate take's frame i × frame_step
 };
 
 struct SimOptions {
   std::string scenario = "handshake";
   ActorsMode actors = ActorsMode::kBoth;
   int frames = 0;  // 0: the scenario's length (separate takes: plus lead and tail)
-  // Board scenes: every frame_step-th scenario frame only, at fps / frame_step (a lighter take
-  // of the same board path).
+  // Every frame_step-th frame only, at fps / frame_step: a lighter take of the same board path or
+  // performance (e.g. spread-out frames for the gaze); its frame i is the full-rate take's
+  // frame i × frame_step, whose offsets it shares.
   int frame_step = 1;
   RingRigOptions rig;
   PixelFormat pixel_format = PixelFormat::kBayerGR8;

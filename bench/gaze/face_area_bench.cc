@@ -1,7 +1,13 @@
 // The face area (3.1.1) over a simulated scenario, both actors, the 16-camera UXGA ring:
 // how often it is found where the face is visible, how far off, and how long it takes.
 //
-//   face_area_bench [--scenario handshake] [--every 10]
+//   face_area_bench [--scenario handshake] [--every 10] [--track] [--lbp] [--frontal FILE]
+//                   [--profile FILE] [--scale-step S] [--neighbours N] [--face-px P]
+//
+// --track times each frame's search with the previous frame's faces as hints (the previous
+// frame searched in full, untimed), as a tracker on consecutive frames does. The others set
+// FaceAreaOptions, to compare cascades: --lbp swaps both for OpenCV's LBP ones, --frontal and
+// --profile name one, --face-px is detect_face_px.
 //
 // A face counts as visible to a camera when the camera stands within 60° of the head's forward
 // direction; frames where at least 3 cameras see it are the ones the acceptance counts. A face
@@ -27,14 +33,34 @@ using bench::Percentile;
 int Main(int argc, char** argv) {
   std::string scenario_name = "handshake";
   int every = 10;
+  FaceAreaOptions options;
+  bool track = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
       scenario_name = argv[++i];
     } else if (a == "--every" && i + 1 < argc) {
       every = std::max(1, std::atoi(argv[++i]));
+    } else if (a == "--track") {
+      track = true;
+    } else if (a == "--lbp") {
+      options.cascades = {{"lbpcascades/lbpcascade_frontalface_improved.xml", false},
+                          {"lbpcascades/lbpcascade_profileface.xml", true}};
+    } else if (a == "--frontal" && i + 1 < argc) {
+      options.cascades[0].file = argv[++i];
+    } else if (a == "--profile" && i + 1 < argc) {
+      options.cascades[1].file = argv[++i];
+    } else if (a == "--neighbours" && i + 1 < argc) {
+      options.cascade_min_neighbours = std::atoi(argv[++i]);
+    } else if (a == "--face-px" && i + 1 < argc) {
+      options.detect_face_px = std::atof(argv[++i]);
+    } else if (a == "--scale-step" && i + 1 < argc) {
+      options.cascade_scale_step = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: face_area_bench [--scenario NAME] [--every N]\n");
+      std::fprintf(stderr,
+                   "usage: face_area_bench [--scenario NAME] [--every N] [--track] [--lbp] "
+                   "[--frontal FILE] [--profile FILE] [--scale-step S] [--neighbours N] "
+                   "[--face-px P]\n");
       return 2;
     }
   }
@@ -47,17 +73,33 @@ int Main(int argc, char** argv) {
   sim::TakePlan plan;
   plan.actors = {0, 1};
   plan.frame_count = scenario->frame_count;
-  FaceAreaFinder finder = FaceAreaFinder::Create(FaceAreaOptions()).value();
+  FaceAreaFinder finder = FaceAreaFinder::Create(options).value();
   const double cos_visible = std::cos(60 * std::numbers::pi / 180);
 
   int eligible = 0, found = 0, false_faces = 0, turned_away = 0, found_turned_away = 0;
-  std::vector<double> direction_errors_deg, centre_errors_m, find_ms;
-  for (int frame = 0; frame < scenario->frame_count; frame += every) {
+  int hinted = 0;
+  std::vector<double> direction_errors_deg, centre_errors_m, find_ms, full_ms;
+  for (int frame = track ? 1 : 0; frame < scenario->frame_count; frame += every) {
+    std::vector<FaceHint> hints;
+    if (track) {
+      const sim::SceneFrame before = sim::SampleScene(*scenario, plan, frame - 1);
+      const testing::RenderedScene scene =
+          testing::RenderActors(before.actors, testing::AllCameras(), frame - 1);
+      hints = HintsFrom(finder.Find(scene.mesh, scene.views).value().faces);
+    }
     const sim::SceneFrame scene_frame = sim::SampleScene(*scenario, plan, frame);
     const testing::RenderedScene scene =
         testing::RenderActors(scene_frame.actors, testing::AllCameras(), frame);
+    if (track) {  // the same frame searched in full, for the ratio
+      const auto start = std::chrono::steady_clock::now();
+      (void)finder.Find(scene.mesh, scene.views).value();
+      full_ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+              .count());
+    }
     const auto start = std::chrono::steady_clock::now();
-    const FaceAreaResult result = finder.Find(scene.mesh, scene.views).value();
+    const FaceAreaResult result = finder.Find(scene.mesh, scene.views, hints).value();
+    hinted += result.hinted;
     find_ms.push_back(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
             .count());
@@ -93,8 +135,9 @@ int Main(int argc, char** argv) {
       }
     }
     for (char used : face_used) false_faces += !used;
-    std::printf("frame %3d: %zu faces, %zu detections, %.0f ms\n", frame, result.faces.size(),
-                result.detections.size(), find_ms.back());
+    std::printf("frame %3d: %zu faces, %zu detections, %.0f ms%s\n", frame, result.faces.size(),
+                result.detections.size(), find_ms.back(),
+                track ? (result.hinted ? " (near the hints)" : " (searched in full)") : "");
   }
   std::printf(
       "\n%s, every %d frames: face area found on %d of %d actor-frames with the face visible to "
@@ -108,6 +151,14 @@ int Main(int argc, char** argv) {
       1e3 * Percentile(centre_errors_m, 0.5), 1e3 * Percentile(centre_errors_m, 0.9));
   std::printf("FaceAreaFinder::Find per frame set (%zu actors, 16 views): median %.0f ms\n",
               plan.actors.size(), bench::Median(find_ms));
+  if (track) {
+    std::vector<double> ratio;
+    for (std::size_t i = 0; i < find_ms.size(); ++i) ratio.push_back(full_ms[i] / find_ms[i]);
+    std::printf(
+        "tracked: %d of %zu frames found every face near the previous frame's; the full search "
+        "of the same frames: median %.0f ms, %.1f times the tracked (median of the ratios)\n",
+        hinted, find_ms.size(), bench::Median(full_ms), bench::Median(ratio));
+  }
   return 0;
 }
 

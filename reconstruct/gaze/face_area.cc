@@ -67,6 +67,12 @@ Status FaceAreaOptions::Validate() const {
     return InvalidArgument("face area: max_view_obliquity_deg must be in (0, 90)");
   }
   if (!(min_face_area_m2 >= 0)) return InvalidArgument("face area: min_face_area_m2 must be >= 0");
+  if (!(hint_radius_m >= 0.1 && hint_radius_m <= 1) ||
+      !(hint_max_view_deg >= max_view_obliquity_deg && hint_max_view_deg <= 180)) {
+    return InvalidArgument(
+        "face area: hint_radius_m must be in [0.1, 1] m (a head's size and more) and "
+        "hint_max_view_deg in [max_view_obliquity_deg, 180]");
+  }
   return Status::Ok();
 }
 
@@ -124,6 +130,13 @@ std::vector<std::vector<std::uint32_t>> UpperBodyRegions(const TriangleMesh& mes
   return out;
 }
 
+std::vector<FaceHint> HintsFrom(const std::vector<FaceArea>& faces) {
+  std::vector<FaceHint> hints;
+  for (const FaceArea& face : faces)
+    hints.push_back({face.centre_in_world, face.direction_in_world});
+  return hints;
+}
+
 Result<FaceAreaFinder> FaceAreaFinder::Create(const FaceAreaOptions& options) {
   ENSEMBLE_RETURN_IF_ERROR(options.Validate());
   FaceAreaFinder finder;
@@ -141,7 +154,8 @@ Result<FaceAreaFinder> FaceAreaFinder::Create(const FaceAreaOptions& options) {
 }
 
 Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
-                                            const std::vector<GazeView>& views) {
+                                            const std::vector<GazeView>& views,
+                                            const std::vector<FaceHint>& hints) {
   if (mesh.faces.empty()) return InvalidArgument("face area: the mesh has no faces");
   for (std::size_t i = 0; i < views.size(); ++i) {
     if (views[i].image.empty() || views[i].image.depth() != CV_8U) {
@@ -153,8 +167,32 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
   const std::vector<Eigen::Vector3f> normals = VertexNormals(mesh);
   const auto regions = UpperBodyRegions(mesh, options_.upper_band_m, options_.cluster_cell_m);
 
+  // What each view searches: per region, its vertices near each hint inside it, or all of them.
+  struct Search {
+    std::vector<std::uint32_t> vertices;
+    const FaceHint* hint = nullptr;
+  };
+  std::vector<Search> searches;
+  const double hint_r2 = options_.hint_radius_m * options_.hint_radius_m;
+  for (const auto& region : regions) {
+    bool hinted = false;
+    for (const FaceHint& hint : hints) {
+      Search near{{}, &hint};
+      for (std::uint32_t v : region) {
+        if ((vertices[v].cast<double>() - hint.centre_in_world).squaredNorm() <= hint_r2) {
+          near.vertices.push_back(v);
+        }
+      }
+      if (near.vertices.empty()) continue;
+      hinted = true;
+      searches.push_back(std::move(near));
+    }
+    if (!hinted) searches.push_back({region, nullptr});
+  }
+
   const double cos_max_obliquity =
       std::cos(options_.max_view_obliquity_deg * std::numbers::pi / 180);
+  const double cos_hint_view = std::cos(options_.hint_max_view_deg * std::numbers::pi / 180);
   FaceAreaResult result;
   std::vector<int> votes(vertices.size(), 0);
   std::vector<int> seen(vertices.size(), 0);
@@ -167,12 +205,17 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
     const Eigen::Vector3d centre = camera.CentreInWorld();
     const cv::Rect image_rect(0, 0, view.image.cols, view.image.rows);
     cv::Mat grey;
-    bool searched = false;
-    for (const auto& region : regions) {
-      // The region's box in this image, and how far it is.
+    std::vector<cv::Rect> searched_boxes;
+    for (const Search& search : searches) {
+      if (search.hint != nullptr &&
+          search.hint->direction_in_world.dot(
+              (centre - search.hint->centre_in_world).normalized()) < cos_hint_view) {
+        continue;
+      }
+      // The searched vertices' box in this image, and how far they are.
       double min_x = 1e30, min_y = 1e30, max_x = -1e30, max_y = -1e30, depth_sum = 0;
       int projected = 0;
-      for (std::uint32_t v : region) {
+      for (std::uint32_t v : search.vertices) {
         const Eigen::Vector3d p = vertices[v].cast<double>();
         const auto pixel = camera.PixelFromWorld(p);
         if (!pixel) continue;
@@ -191,7 +234,7 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
                                               static_cast<int>(std::ceil(max_y + pad)))) &
                            image_rect;
       if (box.area() == 0) continue;
-      searched = true;
+      searched_boxes.push_back(box);
       if (grey.empty()) grey = Grey(view.image);
       const double depth_m = depth_sum / projected;
       const double face_px = camera.intrinsics.fx * options_.face_width_m / depth_m;
@@ -229,8 +272,9 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
         }
       }
     }
-    if (searched) ++result.views_searched;
-    // Votes: a vertex whose front side this camera sees is "seen"; inside a detection, voted.
+    if (!searched_boxes.empty()) ++result.views_searched;
+    // Votes: a vertex whose front side this camera sees is "seen" (searched there or not: the
+    // hints leave out views the cascades would find nothing in); inside a detection, voted.
     std::vector<int> detections_here;
     for (int d = 0; d < static_cast<int>(result.detections.size()); ++d) {
       if (result.detections[d].view == static_cast<int>(view_index)) detections_here.push_back(d);
@@ -300,6 +344,15 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
   }
   std::sort(result.faces.begin(), result.faces.end(),
             [](const FaceArea& a, const FaceArea& b) { return a.area_m2 > b.area_m2; });
+  if (hints.empty()) return result;
+  for (const FaceHint& hint : hints) {
+    const bool found =
+        std::any_of(result.faces.begin(), result.faces.end(), [&](const FaceArea& f) {
+          return (f.centre_in_world - hint.centre_in_world).squaredNorm() <= hint_r2;
+        });
+    if (!found) return Find(mesh, views);
+  }
+  result.hinted = true;
   return result;
 }
 

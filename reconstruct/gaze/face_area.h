@@ -68,6 +68,11 @@ struct FaceAreaOptions {
   double max_view_obliquity_deg = 50;
   // A face area smaller than this (m²) is a stray patch, not a face.
   double min_face_area_m2 = 0.004;
+  // With hints (faces of a recent frame), a region holding a hint is searched only within
+  // `hint_radius_m` of it (a head moves centimetres between frames), and only in views within
+  // `hint_max_view_deg` of its direction (the cascades find no face seen from further round).
+  double hint_radius_m = 0.25;
+  double hint_max_view_deg = 90;
 
   Status Validate() const;
 };
@@ -92,7 +97,15 @@ struct FaceAreaResult {
   std::vector<FaceArea> faces;  // largest first
   std::vector<FaceDetection2d> detections;
   int views_searched = 0;  // views in which some upper-body region was in the image
+  bool hinted = false;     // the hints' search found every hinted face (no full search needed)
 };
+
+// Where a face was on a recent frame, to search near it (FaceAreaFinder::Find).
+struct FaceHint {
+  Eigen::Vector3d centre_in_world = Eigen::Vector3d::Zero();
+  Eigen::Vector3d direction_in_world = Eigen::Vector3d::UnitX();
+};
+std::vector<FaceHint> HintsFrom(const std::vector<FaceArea>& faces);
 
 // Detects faces with the options' cascades (loaded once; reusable across frames, not across
 // threads at the same time: OpenCV's CascadeClassifier keeps state).
@@ -102,7 +115,11 @@ class FaceAreaFinder {
 
   // Face areas of `mesh` (world frame, outward normals) seen by `views`. No face is a valid
   // answer (an empty result), not an error; a mesh without faces or a view without pixels is.
-  Result<FaceAreaResult> Find(const TriangleMesh& mesh, const std::vector<GazeView>& views);
+  // With `hints`, regions near a hint are searched only around it (regions without one in
+  // full); when a hinted face is not found there, the whole frame is searched again, so a hint
+  // saves time but never loses a face. A view counts for a vertex's vote only where it searched.
+  Result<FaceAreaResult> Find(const TriangleMesh& mesh, const std::vector<GazeView>& views,
+                              const std::vector<FaceHint>& hints = {});
 
   const FaceAreaOptions& options() const { return options_; }
 

@@ -71,15 +71,23 @@ Result<GazeEstimator> GazeEstimator::Create(const GazeEstimatorOptions& options)
   return estimator;
 }
 
+std::vector<FaceHint> FaceHintsOf(const FrameObservation& frame) {
+  std::vector<FaceArea> faces;
+  for (const FaceObservation& o : frame.faces) faces.push_back(o.face);
+  return HintsFrom(faces);
+}
+
 Result<FrameObservation> GazeEstimator::Observe(const TriangleMesh& mesh,
-                                                const std::vector<GazeView>& views) {
+                                                const std::vector<GazeView>& views,
+                                                const std::vector<FaceHint>& hints) {
   FrameObservation frame;
   FaceAreaResult areas;
   {
     StepTimer timer(&frame.times.face_area_s);
-    ENSEMBLE_ASSIGN_OR_RETURN(areas, finder_->Find(mesh, views));
+    ENSEMBLE_ASSIGN_OR_RETURN(areas, finder_->Find(mesh, views, hints));
   }
   frame.views_searched = areas.views_searched;
+  frame.hinted = areas.hinted;
   for (const FaceArea& face : areas.faces) {
     frame.faces.push_back(ObserveFace(mesh, views, face, &frame.times));
   }

@@ -108,8 +108,12 @@ struct FaceObservation {
 struct FrameObservation {
   std::vector<FaceObservation> faces;  // largest face area first
   int views_searched = 0;
+  bool hinted = false;  // the faces were found near the hints alone (FaceAreaResult::hinted)
   GazeStepTimes times;
 };
+
+// Hints for the next frame's search: where this frame's faces are.
+std::vector<FaceHint> FaceHintsOf(const FrameObservation& frame);
 
 // The face frame with the pitch and origin of the head's profile: the mesh's vertices within
 // `half_width_m` of the symmetry plane and `head_radius_m` of the head's centre (the face area's
@@ -153,8 +157,10 @@ class GazeEstimator {
   static Result<GazeEstimator> Create(const GazeEstimatorOptions& options);
 
   // Every face of the frame, observed. No face is an empty result; a mesh or views the steps
-  // cannot use (no triangles, no views, a view without pixels) is an error.
-  Result<FrameObservation> Observe(const TriangleMesh& mesh, const std::vector<GazeView>& views);
+  // cannot use (no triangles, no views, a view without pixels) is an error. `hints` (the faces
+  // of a recent frame, FaceHintsOf) narrow the face detection's search: see FaceAreaFinder.
+  Result<FrameObservation> Observe(const TriangleMesh& mesh, const std::vector<GazeView>& views,
+                                   const std::vector<FaceHint>& hints = {});
 
   const GazeEstimatorOptions& options() const { return options_; }
 

@@ -143,6 +143,39 @@ TEST(Ahv, TransformedVoxelsLandingTogetherMergeTheirIntervals) {
               ElementsAre(FrameInterval{0, 2}));
 }
 
+TEST(Ahv, GazeGapsAreFilledBetweenNeighboursAndHeldAtTheEnds) {
+  // Frames 1, 4 and 6 have a gaze: 1 looks along +x from (0, 0, 1.5), 4 along +y from
+  // (0.3, 0, 1.6), 6 along -y; frames 0, 2, 3, 5 and 7 do not.
+  std::vector<GazeCone> cones(8);
+  for (GazeCone& c : cones) c.axis_in_world = Eigen::Vector3d(0, 0, -1);  // junk: no gaze
+  cones[1].apex_in_world = Eigen::Vector3d(0, 0, 1.5);
+  cones[1].axis_in_world = Eigen::Vector3d(2, 0, 0);  // need not be unit
+  cones[4].apex_in_world = Eigen::Vector3d(0.3, 0, 1.6);
+  cones[4].axis_in_world = Eigen::Vector3d(0, 1, 0);
+  cones[6] = cones[4];
+  cones[6].axis_in_world = Eigen::Vector3d(0, -1, 0);
+  const std::vector<char> has_gaze = {0, 1, 0, 0, 1, 0, 1, 0};
+  ASSERT_EQ(FillGazeGaps(has_gaze, &cones).value(), 5);
+  auto axis_deg = [&](int f) {
+    const Eigen::Vector3d a = cones[f].axis_in_world.normalized();
+    return std::atan2(a.y(), a.x()) * 180 / std::numbers::pi;
+  };
+  EXPECT_NEAR(axis_deg(0), 0, 1e-9);  // held from frame 1
+  EXPECT_TRUE(cones[0].apex_in_world.isApprox(cones[1].apex_in_world));
+  EXPECT_NEAR(axis_deg(2), std::atan2(1.0, 2.0) * 180 / std::numbers::pi, 1e-9);  // 1/3 of the way
+  EXPECT_NEAR(axis_deg(3), std::atan2(2.0, 1.0) * 180 / std::numbers::pi, 1e-9);  // 2/3
+  EXPECT_TRUE(cones[2].apex_in_world.isApprox(Eigen::Vector3d(0.1, 0, 1.5 + 0.1 / 3)));
+  // Halfway between opposite axes there is no direction: the earlier frame's stands.
+  EXPECT_NEAR(axis_deg(5), 90, 1e-9);
+  EXPECT_NEAR(axis_deg(7), -90, 1e-9);  // held from frame 6
+  EXPECT_NEAR(axis_deg(4), 90, 1e-9);   // frames with a gaze keep theirs
+
+  std::vector<GazeCone> none(3);
+  EXPECT_FALSE(FillGazeGaps({0, 0, 0}, &none).ok());
+  EXPECT_FALSE(FillGazeGaps({1, 0}, &none).ok());  // flags and cones disagree
+  EXPECT_EQ(FillGazeGaps({1, 1, 1}, &none).value(), 0);
+}
+
 TEST(Ahv, GazeConeHoldsTheVoxelsWithinItsAperture) {
   VoxelGridSpec g;
   g.origin_in_world = Eigen::Vector3d(-1, -1, -1);

@@ -120,9 +120,9 @@ TEST(Editor, WritesTransformsMetricsMeshesAndTheReport) {
   EXPECT_EQ(nlohmann::json::parse(transforms_file).at("frames").size(), frames);
 }
 
-// `ensemble gaze` output: frames with confidence 0 (their gaze fields meaningless) take the
-// nearest confident frame's gazing cone; a take with no confident frame is an error.
-TEST(Editor, EstimatedGazeWithoutConfidenceTakesTheNearestFramesGaze) {
+// `ensemble gaze` output: frames with confidence 0 (their gaze fields meaningless) take a cone
+// between their confident neighbours'; a take with no confident frame is an error.
+TEST(Editor, EstimatedGazeWithoutConfidenceTakesItsNeighboursGaze) {
   const Takes& takes = Rendered("handshake", 1);
   EditSpec spec = SpecAt("handshake", takes, takes.b_true);
   std::ifstream truth_file(spec.take_b.gaze_path);

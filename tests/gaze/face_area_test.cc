@@ -92,6 +92,63 @@ TEST(FaceArea, TwoActorsFacingEachOtherGiveTwoFacesEachOnItsActor) {
   }
 }
 
+TEST(FaceArea, HintsFindTheFacesNearThemAndNeverLoseOne) {
+  FaceAreaFinder finder = Finder();
+  const RenderedScene scene =
+      Render({LookingAt({-0.7, 0.1}, {0.7, -0.1, 1.65}), LookingAt({0.7, -0.1}, {-0.7, 0.1, 1.65})},
+             AllCameras());
+  const FaceAreaResult full = finder.Find(scene.mesh, scene.views).value();
+  ASSERT_EQ(full.faces.size(), 2u);
+  EXPECT_FALSE(full.hinted);
+  auto nearest_m = [](const FaceAreaResult& r, const Eigen::Vector3d& p) {
+    double best = 1e9;
+    for (const FaceArea& f : r.faces) best = std::min(best, (f.centre_in_world - p).norm());
+    return best;
+  };
+  // Hints a head's motion away from the faces (4 cm, a frame of walking; 10° turned): the faces
+  // found with the search narrowed to the hinted heads and the views in front of them. The
+  // cascades see other crops, so the areas differ a little: their directions are held to 35°
+  // (a first estimate, which the symmetry plane refines; face_area_bench --track measures them
+  // over a scenario: median 8°, p90 24°), a face elsewhere on the head would be 90° off.
+  std::vector<FaceHint> hints = HintsFrom(full.faces);
+  for (FaceHint& h : hints) {
+    h.centre_in_world += Eigen::Vector3d(0.03, -0.02, 0.015);
+    h.direction_in_world =
+        Eigen::AngleAxisd(10 * std::numbers::pi / 180, Eigen::Vector3d::UnitZ()) *
+        h.direction_in_world;
+  }
+  const FaceAreaResult tracked = finder.Find(scene.mesh, scene.views, hints).value();
+  EXPECT_TRUE(tracked.hinted);
+  ASSERT_EQ(tracked.faces.size(), 2u);
+  for (const sim::PosedActor& actor : scene.actors) {
+    const Eigen::Vector3d front = actor.head_centre_in_world + 0.08 * actor.head_forward_in_world;
+    EXPECT_LT(nearest_m(tracked, front), 0.05);
+    for (const FaceArea& face : tracked.faces) {
+      if ((face.centre_in_world - front).norm() < 0.05) {
+        EXPECT_LT(AngleDeg(face.direction_in_world, actor.head_forward_in_world), 35);
+        EXPECT_GE(face.supporting_views, 3);
+      }
+    }
+  }
+  std::printf("full search: %zu detections in %d views; near the hints: %zu in %d views\n",
+              full.detections.size(), full.views_searched, tracked.detections.size(),
+              tracked.views_searched);
+
+  // One hint only: the other actor's head is searched in full and its face kept.
+  const FaceAreaResult one = finder.Find(scene.mesh, scene.views, {hints[0]}).value();
+  EXPECT_TRUE(one.hinted);
+  ASSERT_EQ(one.faces.size(), 2u);
+  // A stale hint (the back of the first head, pointing the wrong way): nothing there, so the
+  // whole frame is searched again and both faces are found.
+  FaceHint stale = hints[0];
+  stale.centre_in_world -= 0.16 * full.faces[0].direction_in_world;
+  stale.direction_in_world = -stale.direction_in_world;
+  const FaceAreaResult again = finder.Find(scene.mesh, scene.views, {stale, hints[1]}).value();
+  EXPECT_FALSE(again.hinted);
+  ASSERT_EQ(again.faces.size(), 2u);
+  for (const FaceArea& f : full.faces) EXPECT_LT(nearest_m(again, f.centre_in_world), 1e-9);
+}
+
 TEST(FaceArea, NoFaceWhenEveryCameraSeesTheBackOfTheHead) {
   FaceAreaFinder finder = Finder();
   // Facing +x; cameras 5..11 stand at 112.5°..247.5° around the ring, behind the actor.
@@ -118,6 +175,9 @@ TEST(FaceArea, BadInputIsAnError) {
   EXPECT_FALSE(FaceAreaFinder::Create(options).ok());
   options = FaceAreaOptions();
   options.max_box_scale = options.min_box_scale;
+  EXPECT_FALSE(FaceAreaFinder::Create(options).ok());
+  options = FaceAreaOptions();
+  options.hint_max_view_deg = options.max_view_obliquity_deg - 1;
   EXPECT_FALSE(FaceAreaFinder::Create(options).ok());
 
   FaceAreaFinder finder = Finder();

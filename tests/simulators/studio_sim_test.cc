@@ -118,6 +118,28 @@ TEST(SeparateCapture, OffsetsStayWithinTheirRangesAndKeepActorsInTheVolume) {
   }
 }
 
+TEST(SeparateCapture, AFrameStepKeepsTheOffsetsAndShowsEveryNthFrameOfTheFullTake) {
+  const Scenario& s = *FindScenario("handshake");
+  SimOptions options;
+  options.actors = ActorsMode::kSeparate;
+  options.seed = 3;
+  const auto full = PlanTakes(s, options);
+  options.frame_step = 8;
+  const auto sparse = PlanTakes(s, options);
+  ASSERT_EQ(sparse.size(), 2u);
+  for (int actor = 0; actor < 2; ++actor) {
+    EXPECT_EQ(sparse[actor].offsets[actor].translation_m, full[actor].offsets[actor].translation_m);
+    EXPECT_EQ(sparse[actor].offsets[actor].speed, full[actor].offsets[actor].speed);
+    EXPECT_EQ(sparse[actor].frame_count, (full[actor].frame_count + 7) / 8);
+    for (int f : {0, 1, 13, sparse[actor].frame_count - 1}) {
+      const PosedActor a = SampleScene(s, sparse[actor], f).actors.at(0);
+      const PosedActor b = SampleScene(s, full[actor], 8 * f).actors.at(0);
+      EXPECT_LT((a.head_centre_in_world - b.head_centre_in_world).norm(), 1e-12) << f;
+      EXPECT_LT((a.gaze_in_world[0] - b.gaze_in_world[0]).norm(), 1e-12) << f;
+    }
+  }
+}
+
 TEST(StudioSim, RendersATakeWithTruthThatReadsBackAndIsBitIdenticalPerSeed) {
   const fs::path base = fs::temp_directory_path() / "ensemble-sim-test";
   fs::remove_all(base);
