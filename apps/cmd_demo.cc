@@ -1,5 +1,6 @@
 // `ensemble demo`: the main job on the simulated studio, end to end, with every stage that has
 // landed. Each stage checks its own result; the demo exits non-zero when a check fails.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "apps/gaze_common.h"
 #include "calib/calibrate.h"
 #include "calib/observations.h"
 #include "calib/report.h"
@@ -44,7 +46,12 @@ struct DemoOptions {
   int calib_frame_step = 3;  // every N-th frame of the board's path
   bool calibrate = true;     // false: the later stages use the simulator's true calibration
   bool reconstruct = true;
+  bool gaze = true;
+  int gaze_frame_step = 8;  // the gaze's light takes: every N-th frame of the performance
 };
+
+// The face detection votes across views: a ring of fewer cameras sees a face from too few.
+constexpr std::size_t kGazeMinCameras = 8;
 
 void Stage(int index, int count, const std::string& title) {
   std::cout << "[" << index << "/" << count << "] " << title << std::endl;
@@ -409,11 +416,173 @@ Result<nlohmann::json> StageReconstruct(const DemoOptions& options, const Studio
                         {"captured_failures", captured.failures}};
 }
 
+// Per actor of a take, how its estimated gaze compares with the truth.
+struct GazeCheck {
+  int frames = 0, confident = 0;
+  std::vector<double> mean_gaze_error_deg;
+};
+
+Eigen::Vector3d JsonVec3(const nlohmann::json& j) {
+  return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
+}
+
+Result<GazeCheck> CheckGazeAgainstTruth(const std::string& take, const std::string& actor) {
+  std::ifstream gaze_file(take + "/gaze/gaze.json"), truth_file(take + "/truth/truth.json");
+  if (!gaze_file || !truth_file) return NotFound("no gaze.json or truth.json in " + take);
+  GazeCheck check;
+  try {
+    const nlohmann::json gaze = nlohmann::json::parse(gaze_file);
+    const nlohmann::json truth = nlohmann::json::parse(truth_file);
+    const auto& frames = gaze.at("frames");
+    for (std::size_t f = 0; f < frames.size() && f < truth.at("frames").size(); ++f) {
+      ++check.frames;
+      for (const auto& a : frames[f].at("actors")) {
+        if (a.at("actor") != actor || !(a.at("confidence").get<double>() > 0)) continue;
+        for (const auto& t : truth.at("frames")[f].at("actors")) {
+          if (t.at("actor") != actor) continue;
+          ++check.confident;
+          const Eigen::Vector3d truth_mean =
+              (JsonVec3(t.at("gaze").at(0)) + JsonVec3(t.at("gaze").at(1))).normalized();
+          const double c =
+              std::clamp(JsonVec3(a.at("mean_gaze")).normalized().dot(truth_mean), -1.0, 1.0);
+          check.mean_gaze_error_deg.push_back(std::acos(c) * 180 / 3.14159265358979323846);
+        }
+      }
+    }
+  } catch (const nlohmann::json::exception& e) {
+    return DataLoss("the gaze of " + take + " does not read back: " + e.what());
+  }
+  return check;
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::lround(q * static_cast<double>(v.size() - 1)))];
+}
+
+// Stage: each separately captured actor's 3D gaze (`ensemble gaze`, reconstruct/gaze) from a
+// light take of its whole performance through the studio's cameras, every gaze_frame_step-th
+// frame, the simulator's truth meshes standing in for the reconstruction; checked against the
+// truth. `gaze_files` gets each take's gaze.json (A, B) for the edit stage.
+Result<nlohmann::json> StageGaze(const DemoOptions& options, const StudioConfig& config,
+                                 const std::filesystem::path& out,
+                                 std::vector<std::string>* gaze_files) {
+  if (!options.gaze) {
+    std::cout << "      skipped (--no-gaze): the edit stage uses the simulator's true gaze\n";
+    return nlohmann::json{{"gaze", "skipped"}};
+  }
+  if (config.cameras.size() < kGazeMinCameras) {
+    std::cout << "      skipped: faces are found by votes of at least " << kGazeMinCameras
+              << " cameras round the actors, this studio has " << config.cameras.size()
+              << "; the edit stage uses the simulator's true gaze\n";
+    return nlohmann::json{{"gaze", "skipped: too few cameras"}};
+  }
+  sim::SimOptions sim = StudioSimOptions(config, options.scenario, options.seed);
+  sim.actors = sim::ActorsMode::kSeparate;
+  sim.frame_step = options.gaze_frame_step;
+  sim.write_silhouettes = sim.write_occupancy = false;
+  const sim::Scenario& scenario = *sim::FindScenario(options.scenario);
+  const std::string dir = (out / "takes" / (options.scenario + "-gaze")).string();
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);  // the demo's own output from an earlier run
+  auto last = std::chrono::steady_clock::now();
+  ENSEMBLE_ASSIGN_OR_RETURN(
+      const sim::RenderSummary rendered,
+      sim::RenderTakes(sim, dir, [&](std::int64_t done, std::int64_t total) {
+        if (std::chrono::steady_clock::now() - last > std::chrono::seconds(5) || done == total) {
+          last = std::chrono::steady_clock::now();
+          std::cout << "      rendered " << done << "/" << total << " frame sets" << std::endl;
+        }
+      }));
+  const std::vector<sim::TakePlan> plans = sim::PlanTakes(scenario, sim);
+  nlohmann::json actors = nlohmann::json::array();
+  for (std::size_t t = 0; t < rendered.take_dirs.size() && t < plans.size(); ++t) {
+    const std::string& take = rendered.take_dirs[t];
+    const sim::TakePlan& plan = plans[t];
+    // The scenarios look straight ahead for their first 0.9 s, and stand so before the action
+    // starts: the frames to 0.8 s in calibrate the eyeballs.
+    const double ahead_s = plan.offsets[plan.actors.front()].TakeTime(0.8);
+    const int ahead_last = static_cast<int>(std::floor(ahead_s * scenario.fps / sim.frame_step));
+    GazeFlags flags;
+    flags.take_dir = take;
+    flags.out_dir = take + "/gaze";
+    flags.straight_ahead = "0-" + std::to_string(ahead_last);
+    std::cout << "      " << take << ": " << plan.frame_count << " frames (every " << sim.frame_step
+              << "th of the performance), straight ahead in 0-" << ahead_last << std::endl;
+    const auto start = std::chrono::steady_clock::now();
+    if (RunGaze(flags) != kExitOk) return Internal("ensemble gaze failed on " + take);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    ENSEMBLE_ASSIGN_OR_RETURN(const GazeCheck check, CheckGazeAgainstTruth(take, plan.name));
+    const double median = Quantile(check.mean_gaze_error_deg, 0.5);
+    const double p90 = Quantile(check.mean_gaze_error_deg, 0.9);
+    std::cout << "      actor " << plan.name << ": a gaze on " << check.confident << " of "
+              << check.frames << " frames; the mean gaze against the truth: median " << median
+              << " deg, p90 " << p90 << " deg; " << seconds / std::max(check.frames, 1)
+              << " s per frame\n";
+    // A studio preview's bar, not the gaze's acceptance (bench/gaze measures that).
+    if (2 * check.confident < check.frames || median > 15) {
+      return Internal("the gaze of actor " + plan.name + " misses the truth: a gaze on " +
+                      std::to_string(check.confident) + " of " + std::to_string(check.frames) +
+                      " frames, median error " + std::to_string(median) + " deg");
+    }
+    gaze_files->push_back(take + "/gaze/gaze.json");
+    actors.push_back({{"actor", plan.name},
+                      {"take", take},
+                      {"frames", check.frames},
+                      {"with_gaze", check.confident},
+                      {"mean_gaze_error_median_deg", median},
+                      {"mean_gaze_error_p90_deg", p90},
+                      {"seconds", seconds}});
+  }
+  return nlohmann::json{{"frame_step", sim.frame_step}, {"actors", actors}};
+}
+
+// The gaze of a light take (every `step`-th frame) spread over the full-rate take of
+// `frame_count` frames, as `ensemble gaze --step` writes it: the frames between have confidence
+// 0, and the editor fills them from their neighbours (FillGazeGaps).
+Status SpreadGaze(const std::string& sparse_path, int step, std::int64_t frame_count,
+                  const std::string& out_path) {
+  std::ifstream in(sparse_path);
+  if (!in) return NotFound("cannot read " + sparse_path);
+  nlohmann::json gaze = nlohmann::json::parse(in, nullptr, false);
+  if (!gaze.is_object() || !gaze.contains("frames") || !gaze.contains("actors")) {
+    return DataLoss(sparse_path + " is not ensemble gaze's output");
+  }
+  const nlohmann::json sparse = gaze["frames"];
+  nlohmann::json frames = nlohmann::json::array();
+  for (std::int64_t f = 0; f < frame_count; ++f) {
+    const std::int64_t s = f / step;
+    if (f % step == 0 && s < static_cast<std::int64_t>(sparse.size())) {
+      nlohmann::json frame = sparse[s];
+      frame["frame"] = f;
+      frames.push_back(frame);
+      continue;
+    }
+    nlohmann::json actors = nlohmann::json::array();
+    for (const auto& actor : gaze["actors"]) {
+      actors.push_back({{"actor", actor}, {"confidence", 0.0}, {"failure", "not processed"}});
+    }
+    frames.push_back({{"frame", f}, {"actors", actors}});
+  }
+  gaze["frames"] = frames;
+  gaze["frame_count"] = frame_count;
+  gaze["options"]["step"] = step;
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(out_path).parent_path(), ec);
+  std::ofstream out(out_path);
+  out << gaze.dump(1) << "\n";
+  if (!out.flush()) return IoError("cannot write " + out_path);
+  return Status::Ok();
+}
+
 // Stage: the two separately captured actors composed into one interaction by the edit spec the
 // simulator writes for them, from a rough initial placement (the truth 0.2 m and 10° off), checked:
 // every key segment's constraints hold in the output, and the dynamics are kept.
 Result<nlohmann::json> StageEdit(const DemoOptions& options, const StudioConfig& config,
-                                 const std::filesystem::path& out) {
+                                 const std::filesystem::path& out,
+                                 const std::vector<std::string>& gaze_files) {
   // The editor reads the takes' truth (occupancy, gaze, meshes) and needs every key segment: the
   // whole scenario, whatever --frames is, rendered through two small cameras.
   sim::SimOptions sim = StudioSimOptions(config, options.scenario, options.seed);
@@ -436,7 +605,22 @@ Result<nlohmann::json> StageEdit(const DemoOptions& options, const StudioConfig&
       plans, 10, Eigen::Vector2d(0.2 * std::cos(0.7), 0.2 * std::sin(0.7)));
   ENSEMBLE_ASSIGN_OR_RETURN(const std::string spec_path,
                             sim::WriteEditSpec(scenario, plans, takes, guess));
-  ENSEMBLE_ASSIGN_OR_RETURN(const edit::EditSpec spec, edit::ReadEditSpec(spec_path));
+  ENSEMBLE_ASSIGN_OR_RETURN(edit::EditSpec spec, edit::ReadEditSpec(spec_path));
+  std::string gaze_source = "the simulator's truth";
+  if (gaze_files.size() == 2 && rendered.take_dirs.size() == 2) {
+    edit::TakeInputs* inputs[2] = {&spec.take_a, &spec.take_b};
+    for (int t = 0; t < 2; ++t) {
+      ENSEMBLE_ASSIGN_OR_RETURN(const TakeManifest manifest,
+                                ReadTakeManifest(rendered.take_dirs[t]));
+      const std::string path = rendered.take_dirs[t] + "/gaze/gaze.json";
+      ENSEMBLE_RETURN_IF_ERROR(
+          SpreadGaze(gaze_files[t], options.gaze_frame_step, manifest.frame_count, path));
+      inputs[t]->gaze_path = path;
+    }
+    gaze_source = "the gaze stage's, every " + std::to_string(options.gaze_frame_step) +
+                  "th frame, filled between";
+  }
+  std::cout << "      gazing cones from " << gaze_source << "\n";
   edit::EditOptions edit_options;
   edit_options.progress = [](const std::string& stage, int done, int total) {
     std::cout << "      " << stage << " " << done << "/" << total << std::endl;
@@ -470,13 +654,20 @@ Result<nlohmann::json> StageEdit(const DemoOptions& options, const StudioConfig&
   }
   std::cout << "      " << result.a.size() << " frames edited in " << edit_s << " s; report in "
             << edit_dir << "/report.html\n";
-  return nlohmann::json{{"spec", spec_path},
-                        {"out", edit_dir},
-                        {"seconds", edit_s},
-                        {"frames", result.a.size()},
-                        {"key_segments", segments},
-                        {"A", result.metrics_a.ToJson()},
-                        {"B", result.metrics_b.ToJson()}};
+  if (result.gaze_frames_held_a + result.gaze_frames_held_b > 0) {
+    std::cout << "      frames without an estimated gaze, filled from their neighbours: A "
+              << result.gaze_frames_held_a << ", B " << result.gaze_frames_held_b << "\n";
+  }
+  return nlohmann::json{
+      {"spec", spec_path},
+      {"out", edit_dir},
+      {"gaze", gaze_source},
+      {"gaze_frames_filled", {result.gaze_frames_held_a, result.gaze_frames_held_b}},
+      {"seconds", edit_s},
+      {"frames", result.a.size()},
+      {"key_segments", segments},
+      {"A", result.metrics_a.ToJson()},
+      {"B", result.metrics_b.ToJson()}};
 }
 
 int RunDemo(const DemoOptions& options) {
@@ -493,7 +684,7 @@ int RunDemo(const DemoOptions& options) {
     std::cerr << "ensemble demo: cannot create '" << out.string() << "': " << ec.message() << "\n";
     return kExitFailure;
   }
-  constexpr int kStages = 8;
+  constexpr int kStages = 9;
   int stage = 0;
   nlohmann::json summary;
   // Runs one stage: its title, its result into the summary under `key`, or the failure.
@@ -514,6 +705,7 @@ int RunDemo(const DemoOptions& options) {
     return kExitUsage;
   }
   std::vector<std::string> takes;
+  std::vector<std::string> gaze_files;  // the gaze stage's, per take (A, B)
   StudioCalibration calibration;
   const bool passed =
       run("studio calibration from a ChArUco board take", "calibration",
@@ -535,8 +727,10 @@ int RunDemo(const DemoOptions& options) {
                                     summary["capture"]["take"].get<std::string>(),
                                     options.calibrate ? (out / "calibration.yaml").string() : "");
           }) &&
+      run("gaze: each actor's 3D gaze from the studio's views", "gaze",
+          [&] { return StageGaze(options, *config, out, &gaze_files); }) &&
       run("edit: the separately captured actors composed into one interaction", "edit",
-          [&] { return StageEdit(options, *config, out); });
+          [&] { return StageEdit(options, *config, out, gaze_files); });
   if (!passed) return kExitFailure;
   std::ofstream((out / "demo.json").string()) << summary.dump(2) << "\n";
   std::cout << "demo: all stages passed; summary in " << (out / "demo.json").string() << "\n";
@@ -571,6 +765,13 @@ void RegisterDemoCommand(CLI::App& app, RunFn* run) {
       "--no-calibrate{false}", options->calibrate,
       "Skip the calibration stage: the later stages use the simulator's true calibration");
   demo->add_flag("--no-reconstruct{false}", options->reconstruct, "Skip the reconstruction stage");
+  demo->add_flag("--no-gaze{false}", options->gaze,
+                 "Skip the gaze stage: the editor uses the simulator's true gaze");
+  demo->add_option("--gaze-frame-step", options->gaze_frame_step,
+                   "The gaze stage's takes: every N-th frame of each actor's performance (the "
+                   "editor fills the frames between)")
+      ->check(CLI::Range(1, 50))
+      ->capture_default_str();
   demo->callback([run, options] { *run = [options] { return RunDemo(*options); }; });
 }
 

@@ -308,7 +308,7 @@ int RunGaze(const GazeFlags& flags) {
                                  {"frame", Median(frame_ms)}};
   const fs::path out_dir =
       flags.out_dir.empty() ? fs::path(flags.take_dir) / "gaze" : fs::path(flags.out_dir);
-  const nlohmann::json out = {
+  nlohmann::json out = {
       {"source", "ensemble gaze"},
       {"take", flags.take_dir},
       {"fps", manifest.fps},
@@ -332,6 +332,13 @@ int RunGaze(const GazeFlags& flags) {
       {"eyeballs", eyeballs_json},
       {"timing_ms", timing},
       {"frames", frames_json}};
+  // The simulator's part labels, so that an edit spec naming parts reads this file as it reads
+  // truth.json.
+  if (std::ifstream truth_file(fs::path(flags.take_dir) / "truth" / "truth.json"); truth_file) {
+    const nlohmann::json truth = nlohmann::json::parse(truth_file, nullptr, false);
+    if (truth.is_object() && truth.contains("part_labels"))
+      out["part_labels"] = truth["part_labels"];
+  }
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec) return Fail(IoError("cannot create '" + out_dir.string() + "': " + ec.message()));

@@ -101,6 +101,8 @@ TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("all stages passed"));
   EXPECT_THAT(run.output, Not(HasSubstr("ensemble demo:")));  // the prefix of every failure
+  // Four cameras are too few for the face votes: the editor is told to use the true gaze.
+  EXPECT_THAT(run.output, HasSubstr("this studio has 4; the edit stage uses the simulator's true"));
   const auto config = LoadStudioConfig(Path("demo/studio.yaml"));
   ASSERT_TRUE(config.ok()) << config.status().ToString();
   EXPECT_EQ(config->cameras.size(), 4u);
@@ -118,6 +120,36 @@ TEST_F(Cli, DemoRunsEveryStageAndWritesReadableOutputs) {
   EXPECT_TRUE(std::filesystem::exists(Path("demo/reconstruction/A/meshes/00000.glb")));
   EXPECT_TRUE(std::filesystem::exists(Path("demo/reconstruction/A/occupancy/00002.occ")));
   EXPECT_TRUE(std::filesystem::exists(Path("demo/takes/captured/results/reconstruction.json")));
+}
+
+TEST_F(Cli, DemoEstimatesEachActorsGazeAndTheEditorUsesIt) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "16 UXGA views per gaze frame: a minute here, far longer under the sanitizers";
+#endif
+  // A full ring (the face votes need it), one frame per capture take, every 25th frame of the
+  // performance for the gaze.
+  const CliRun run = Ensemble(
+      "demo --frames 1 --no-calibrate --no-reconstruct "
+      "--gaze-frame-step 25 --out " +
+      Path("demo-gaze"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("gazing cones from the gaze stage's"));
+  std::ifstream summary_file(Path("demo-gaze/demo.json"));
+  const nlohmann::json summary = nlohmann::json::parse(summary_file);
+  const nlohmann::json& actors = summary.at("gaze").at("actors");
+  ASSERT_EQ(actors.size(), 2u);
+  for (const nlohmann::json& a : actors) {
+    EXPECT_EQ(a.at("with_gaze"), a.at("frames")) << a.dump();
+    EXPECT_LT(a.at("mean_gaze_error_median_deg").get<double>(), 10) << a.dump();
+  }
+  for (const char* take : {"A", "B"}) {
+    const std::string gaze = Path("demo-gaze/takes/handshake-whole/") + take + "/gaze/gaze.json";
+    EXPECT_TRUE(std::filesystem::exists(gaze)) << gaze;
+  }
+  // The frames between the gaze's every 25th were filled from their neighbours.
+  const auto filled = summary.at("edit").at("gaze_frames_filled");
+  EXPECT_GT(filled.at(0).get<int>(), 200);
+  EXPECT_GT(filled.at(1).get<int>(), 200);
 }
 
 }  // namespace
