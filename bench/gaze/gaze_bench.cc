@@ -4,7 +4,11 @@
 // each step's time.
 //
 //   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--face-surface]
-//              [--save DIR]
+//              [--track] [--save DIR]
+//
+// Each frame's face search starts from the previous frame's faces (FaceHint) when the previous
+// frame was observed; --track gives every frame such hints (the frame before searched for
+// faces, untimed), as on a live take.
 //
 // The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
 // the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
@@ -58,7 +62,7 @@ int Main(int argc, char** argv) {
   std::string save_dir;
   int every = 5, max_frames = 0;
   double px_per_mm = 4;
-  bool face_surface = false;
+  bool face_surface = false, track = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -71,12 +75,14 @@ int Main(int argc, char** argv) {
       px_per_mm = std::atof(argv[++i]);
     } else if (a == "--face-surface") {
       face_surface = true;
+    } else if (a == "--track") {
+      track = true;
     } else if (a == "--save" && i + 1 < argc) {
       save_dir = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
-                   "[--px-per-mm S] [--face-surface] [--save DIR]\n");
+                   "[--px-per-mm S] [--face-surface] [--track] [--save DIR]\n");
       return 2;
     }
   }
@@ -102,15 +108,28 @@ int Main(int argc, char** argv) {
   std::array<std::vector<std::pair<FaceObservation, sim::PosedActor>>, 2> measured;
   std::vector<GazeStepTimes> times;
   std::vector<double> faces_per_frame;
+  FaceAreaFinder finder = FaceAreaFinder::Create(options.face_area).value();
+  std::vector<FaceHint> hints;
+  int previous = -2, hinted = 0;
   for (int frame = 0; frame < last; frame += frame < calibration_frames ? 2 : every) {
+    if (previous != frame - 1) hints.clear();
+    if (track && previous != frame - 1 && frame > 0) {
+      const sim::SceneFrame before = sim::SampleScene(*scenario, plan, frame - 1);
+      const testing::RenderedScene scene =
+          testing::RenderActors(before.actors, testing::AllCameras(), frame - 1);
+      hints = HintsFrom(finder.Find(scene.mesh, scene.views).value().faces);
+    }
     const sim::SceneFrame scene_frame = sim::SampleScene(*scenario, plan, frame);
     const testing::RenderedScene scene =
         testing::RenderActors(scene_frame.actors, testing::AllCameras(), frame);
-    auto observed = estimator.Observe(scene.mesh, scene.views);
+    auto observed = estimator.Observe(scene.mesh, scene.views, hints);
+    previous = frame;
     if (!observed.ok()) {
       std::fprintf(stderr, "frame %d: %s\n", frame, observed.status().message().c_str());
       continue;
     }
+    hints = FaceHintsOf(*observed);
+    hinted += observed->hinted;
     times.push_back(observed->times);
     faces_per_frame.push_back(static_cast<double>(observed->faces.size()));
     for (std::size_t a = 0; a < scene.actors.size() && a < 2; ++a) {
@@ -245,6 +264,7 @@ int Main(int argc, char** argv) {
   }
   const char* step_names[7] = {"face area",     "feature points", "symmetry plane", "face surface",
                                "frontal image", "eye features",   "total"};
+  std::printf("faces found near the previous frame's on %d of %zu frames\n", hinted, times.size());
   std::printf("per face (ms, median over %zu frames):", times.size());
   for (int s = 0; s < 7; ++s) std::printf(" %s %.0f;", step_names[s], Percentile(steps[s], 0.5));
   std::printf("\n");
