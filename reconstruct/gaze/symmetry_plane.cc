@@ -59,9 +59,11 @@ struct Plane {
 struct GridPoint {
   Eigen::Vector3d position;
   Eigen::Vector3d normal;
-  std::vector<Eigen::Vector3d> grid;  // L × L points on the tangent plane
-  std::vector<float> values;          // normalized grey values; NaN where outside
-  float residual = 0;                 // distance along the ray behind M_f (NaN: unknown)
+  // The L × L grid on the tangent plane: point (i, j) is position + (i − h) step_a + (j − h)
+  // step_b, h = (L − 1) / 2.
+  Eigen::Vector3d step_a, step_b;
+  std::vector<float> values;  // normalized grey values; NaN where outside
+  float residual = 0;         // distance along the ray behind M_f (NaN: unknown)
 };
 
 struct Samples {
@@ -111,7 +113,6 @@ class Scorer {
       dv.depth = surface.DistanceImage(*dv.camera, dv.roi);
     });
     // Each point's normal (interpolated, from the ray of the view it was found in) and grid.
-    const int l = options.grid_size;
     for (const FacePoint3d& p : points) {
       GridPoint g;
       g.position = p.position_in_world;
@@ -124,16 +125,9 @@ class Scorer {
       Eigen::Vector3d a = left_ - left_.dot(g.normal) * g.normal;
       if (a.norm() < 1e-6) a = g.normal.unitOrthogonal();
       a.normalize();
-      const Eigen::Vector3d b = g.normal.cross(a);
-      for (int j = 0; j < l; ++j) {
-        for (int i = 0; i < l; ++i) {
-          g.grid.push_back(g.position + options.grid_spacing_m *
-                                            ((i - (l - 1) / 2.0) * a + (j - (l - 1) / 2.0) * b));
-        }
-      }
-      Samples samples =
-          Sample(g.grid, g.position, g.normal,
-                 [](const Eigen::Vector3d& x) -> const Eigen::Vector3d& { return x; });
+      g.step_a = options.grid_spacing_m * a;
+      g.step_b = options.grid_spacing_m * g.normal.cross(a);
+      Samples samples = Sample(g.position, g.normal, g.step_a, g.step_b);
       g.values = std::move(samples.values);
       g.residual = samples.residual;
       points_.push_back(std::move(g));
@@ -149,8 +143,8 @@ class Scorer {
   double PointCost(int k, const Plane& plane, bool with_shape = true) const {
     const GridPoint& g = points_[k];
     const Samples mirrored =
-        Sample(g.grid, plane.Mirror(g.position), plane.MirrorDirection(g.normal),
-               [&plane](const Eigen::Vector3d& x) { return plane.Mirror(x); });
+        Sample(plane.Mirror(g.position), plane.MirrorDirection(g.normal),
+               plane.MirrorDirection(g.step_a), plane.MirrorDirection(g.step_b));
     double sum = 0;
     for (std::size_t i = 0; i < g.values.size(); ++i) {
       if (std::isnan(g.values[i]) || std::isnan(mirrored.values[i])) {
@@ -187,16 +181,18 @@ class Scorer {
   }
 
  private:
-  // The grey values of the grid points (mapped by `map`) in the best-observing camera of the
-  // point `centre` with normal `normal`, normalized to zero mean and unit spread; NaN where a
-  // grid point is off M_f or unseen.
-  template <typename Map>
-  Samples Sample(const std::vector<Eigen::Vector3d>& grid, const Eigen::Vector3d& centre,
-                 const Eigen::Vector3d& normal, const Map& map) const {
+  // The grey values of the grid about `centre` (steps `step_a`, `step_b`; see GridPoint) in the
+  // best-observing camera of the point with normal `normal`, normalized to zero mean and unit
+  // spread; NaN where a grid point is off M_f or unseen. The grid spans a centimetre or two, a
+  // few pixels: its pixels are the centre's plus the projection's differences along the steps.
+  Samples Sample(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal,
+                 const Eigen::Vector3d& step_a, const Eigen::Vector3d& step_b) const {
     Samples out;
+    const int l = options_.grid_size;
     std::vector<float>& values = out.values;
-    values.assign(grid.size(), std::numeric_limits<float>::quiet_NaN());
+    values.assign(static_cast<std::size_t>(l) * l, std::numeric_limits<float>::quiet_NaN());
     const DepthView* best = nullptr;
+    Eigen::Vector2d best_pixel;
     double best_cos = std::cos(options_.max_view_obliquity_deg * kDegToRad);
     for (const DepthView& view : views_) {
       const Eigen::Vector3d to_camera = view.centre - centre;
@@ -208,30 +204,37 @@ class Scorer {
       const float depth = view.DepthAt(*pixel);
       if (std::isnan(depth) || distance > depth + kVisibilityToleranceM) continue;
       best = &view;
+      best_pixel = *pixel;
       best_cos = c;
     }
     if (!best) return out;
-    if (const auto pixel = best->camera->PixelFromWorld(centre)) {
-      out.residual =
-          static_cast<float>((centre - best->centre).norm()) - best->DepthBilinear(*pixel);
-    }
+    out.residual =
+        static_cast<float>((centre - best->centre).norm()) - best->DepthBilinear(best_pixel);
+    const double h = (l - 1) / 2.0;
+    const auto pa = best->camera->PixelFromWorld(centre + h * step_a);
+    const auto ma = best->camera->PixelFromWorld(centre - h * step_a);
+    const auto pb = best->camera->PixelFromWorld(centre + h * step_b);
+    const auto mb = best->camera->PixelFromWorld(centre - h * step_b);
+    if (!pa || !ma || !pb || !mb) return out;
+    const Eigen::Vector2d pixel_a = (*pa - *ma) / (2 * h), pixel_b = (*pb - *mb) / (2 * h);
     double sum = 0, sum2 = 0;
     int n = 0;
-    for (std::size_t i = 0; i < grid.size(); ++i) {
-      const Eigen::Vector3d x = map(grid[i]);
-      const auto pixel = best->camera->PixelFromWorld(x);
-      if (!pixel) continue;
-      const float depth = best->DepthAt(*pixel);
-      if (std::isnan(depth) ||
-          std::abs((x - best->centre).norm() - depth) > options_.outside_distance_m) {
-        continue;
+    for (int j = 0; j < l; ++j) {
+      for (int i = 0; i < l; ++i) {
+        const Eigen::Vector3d x = centre + (i - h) * step_a + (j - h) * step_b;
+        const Eigen::Vector2d pixel = best_pixel + (i - h) * pixel_a + (j - h) * pixel_b;
+        const float depth = best->DepthAt(pixel);
+        if (std::isnan(depth) ||
+            std::abs((x - best->centre).norm() - depth) > options_.outside_distance_m) {
+          continue;
+        }
+        const float value = best->grey.At(pixel.x(), pixel.y());
+        if (std::isnan(value)) continue;
+        values[j * l + i] = value;
+        sum += value;
+        sum2 += value * value;
+        ++n;
       }
-      const float value = best->grey.At(pixel->x(), pixel->y());
-      if (std::isnan(value)) continue;
-      values[i] = value;
-      sum += value;
-      sum2 += value * value;
-      ++n;
     }
     if (n < 2) {
       std::fill(values.begin(), values.end(), std::numeric_limits<float>::quiet_NaN());
