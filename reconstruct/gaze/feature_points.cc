@@ -1,6 +1,7 @@
 #include "reconstruct/gaze/feature_points.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -73,28 +74,48 @@ std::optional<Eigen::Vector3d> MidpointOfRays(const Ray3d& r1, const Ray3d& r2) 
 struct View {
   const Camera* camera = nullptr;
   GreySampler grey;
-  cv::Mat grey8;
+  cv::Mat grey8;  // the pixels of `roi`
+  cv::Rect roi;   // of the image: around the face
 };
+
+// How far outside the face area's projection a view is read.
+constexpr int kSearchMarginPx = 64;
 
 // A window of the reference view: its pixels' grey values and world rays.
 struct Window {
-  std::vector<float> values;
-  std::vector<Eigen::Vector3d> directions;  // unit, from the camera centre
+  std::vector<float> values;  // (2 half + 1)² grey values, (dy, dx) row-major
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  int half = 0;
+  // Unit rays from the camera centre through the centre pixel and the edges' midpoints (+dx,
+  // −dx, +dy, −dy): all that WarpWindow needs.
+  Eigen::Vector3d centre_direction = Eigen::Vector3d::UnitZ();
+  std::array<Eigen::Vector3d, 4> edge_directions;
+
+  std::size_t centre_index() const { return values.size() / 2; }
 };
 
 std::optional<Window> MakeWindow(const View& view, const Eigen::Vector2d& pixel, int half) {
   Window window;
   window.origin = view.camera->CentreInWorld();
+  window.half = half;
   for (int dy = -half; dy <= half; ++dy) {
     for (int dx = -half; dx <= half; ++dx) {
       const float value = view.grey.At(pixel.x() + dx, pixel.y() + dy);
       if (std::isnan(value)) return std::nullopt;
-      const Result<Ray3d> ray = view.camera->WorldRayFromPixel(pixel + Eigen::Vector2d(dx, dy));
-      if (!ray.ok()) return std::nullopt;
       window.values.push_back(value);
-      window.directions.push_back(ray->direction_in_world);
     }
+  }
+  auto ray = [&](int dx, int dy) {
+    return view.camera->WorldRayFromPixel(pixel + Eigen::Vector2d(dx, dy));
+  };
+  const Result<Ray3d> centre = ray(0, 0);
+  if (!centre.ok()) return std::nullopt;
+  window.centre_direction = centre->direction_in_world;
+  const int offsets[4][2] = {{half, 0}, {-half, 0}, {0, half}, {0, -half}};
+  for (int k = 0; k < 4; ++k) {
+    const Result<Ray3d> edge = ray(offsets[k][0], offsets[k][1]);
+    if (!edge.ok()) return std::nullopt;
+    window.edge_directions[k] = edge->direction_in_world;
   }
   return window;
 }
@@ -109,19 +130,38 @@ double StdDev(const std::vector<float>& values) {
   return std::sqrt(std::max(0.0, ss / n - (s / n) * (s / n)));
 }
 
-// Where the window's pixels land in `to` through the plane (x, n); false when any misses.
+// Where the window's pixels land in `to` through the plane (x, n); false when its centre or
+// edges miss. A window spans a few pixels, over which the plane's homography and the lenses are
+// affine: its centre and edge midpoints are mapped exactly, the other pixels between them.
 bool WarpWindow(const Window& window, const Eigen::Vector3d& x, const Eigen::Vector3d& n,
                 const Camera& to, std::vector<Eigen::Vector2d>* out) {
-  out->resize(window.directions.size());
+  const int h = window.half, w = 2 * h + 1;
   const double num = n.dot(x - window.origin);
-  for (std::size_t i = 0; i < window.directions.size(); ++i) {
-    const double den = n.dot(window.directions[i]);
-    if (std::abs(den) < 1e-6) return false;
+  auto map = [&](const Eigen::Vector3d& direction) -> std::optional<Eigen::Vector2d> {
+    const double den = n.dot(direction);
+    if (std::abs(den) < 1e-6) return std::nullopt;
     const double t = num / den;
-    if (t <= 0) return false;
-    const auto pixel = to.PixelFromWorld(window.origin + t * window.directions[i]);
-    if (!pixel) return false;
-    (*out)[i] = *pixel;
+    if (t <= 0) return std::nullopt;
+    return to.PixelFromWorld(window.origin + t * direction);
+  };
+  const auto centre = map(window.centre_direction);
+  if (!centre) return false;
+  Eigen::Vector2d per_dx = Eigen::Vector2d::Zero(), per_dy = Eigen::Vector2d::Zero();
+  if (h > 0) {
+    std::array<Eigen::Vector2d, 4> edge;
+    for (int k = 0; k < 4; ++k) {
+      const auto pixel = map(window.edge_directions[k]);
+      if (!pixel) return false;
+      edge[k] = *pixel;
+    }
+    per_dx = (edge[0] - edge[1]) / (2.0 * h);
+    per_dy = (edge[2] - edge[3]) / (2.0 * h);
+  }
+  out->resize(window.values.size());
+  for (int dy = -h; dy <= h; ++dy) {
+    for (int dx = -h; dx <= h; ++dx) {
+      (*out)[(dy + h) * w + (dx + h)] = *centre + dx * per_dx + dy * per_dy;
+    }
   }
   return true;
 }
@@ -147,8 +187,8 @@ struct Search {
 Search SearchAlongRay(const Window& window, const Eigen::Vector3d& normal, double t_lo, double t_hi,
                       const View& to, const FacePointOptions& options) {
   Search out;
-  const std::size_t centre = window.directions.size() / 2;
-  const Eigen::Vector3d& d = window.directions[centre];
+  const std::size_t centre = window.centre_index();
+  const Eigen::Vector3d& d = window.centre_direction;
   const auto lo_px = to.camera->PixelFromWorld(window.origin + t_lo * d);
   const auto hi_px = to.camera->PixelFromWorld(window.origin + t_hi * d);
   if (!lo_px || !hi_px) return out;
@@ -249,6 +289,7 @@ std::vector<Eigen::Vector2d> FaceCorners(const View& view, const TriangleMesh& m
                                          const std::vector<char>& in_face,
                                          const FacePointOptions& options) {
   cv::Mat mask = cv::Mat::zeros(view.grey8.size(), CV_8U);
+  const cv::Point offset = view.roi.tl();
   const Eigen::Vector3d centre = view.camera->CentreInWorld();
   for (const auto& f : mesh.faces) {
     if (!in_face[f[0]] || !in_face[f[1]] || !in_face[f[2]]) continue;
@@ -265,7 +306,8 @@ std::vector<Eigen::Vector2d> FaceCorners(const View& view, const TriangleMesh& m
         break;
       }
       corners[k] = cv::Point(static_cast<int>(std::lround(pixel->x())),
-                             static_cast<int>(std::lround(pixel->y())));
+                             static_cast<int>(std::lround(pixel->y()))) -
+                   offset;
     }
     if (ok) cv::fillConvexPoly(mask, corners, 3, cv::Scalar(255));
   }
@@ -275,7 +317,9 @@ std::vector<Eigen::Vector2d> FaceCorners(const View& view, const TriangleMesh& m
                           options.corner_min_distance_px, mask, options.corner_block_size);
   std::vector<Eigen::Vector2d> out;
   out.reserve(found.size());
-  for (const cv::Point2f& p : found) out.emplace_back(std::round(p.x), std::round(p.y));
+  for (const cv::Point2f& p : found) {
+    out.emplace_back(std::round(p.x) + offset.x, std::round(p.y) + offset.y);
+  }
   return out;
 }
 
@@ -286,11 +330,12 @@ std::vector<FacePoint3d> MatchPair(const std::vector<View>& views, int a, int b,
   std::vector<FacePoint3d> out;
   const View& va = views[a];
   const View& vb = views[b];
+  if (va.camera == nullptr || vb.camera == nullptr) return out;  // the face is not in the view
   const int half = options.patch_half_size_px;
   for (const Eigen::Vector2d& pixel : corners) {
     const auto window = MakeWindow(va, pixel, half);
     if (!window || StdDev(window->values) < options.min_patch_stddev) continue;
-    const Ray3d ray{window->origin, window->directions[window->directions.size() / 2]};
+    const Ray3d ray{window->origin, window->centre_direction};
     const auto hit = surface.Intersect(ray);
     if (!hit) continue;
     const Eigen::Vector3d on_mesh = ray.At(hit->t);
@@ -308,8 +353,7 @@ std::vector<FacePoint3d> MatchPair(const std::vector<View>& views, int a, int b,
     const Eigen::Vector2d pixel_b = forward.match_px + shift;
     const auto back_window = MakeWindow(vb, pixel_b, half);
     if (!back_window) continue;
-    const Ray3d ray_b{back_window->origin,
-                      back_window->directions[back_window->directions.size() / 2]};
+    const Ray3d ray_b{back_window->origin, back_window->centre_direction};
     const auto hit_b = surface.Intersect(ray_b);
     const double t_b = hit_b ? hit_b->t : (on_mesh - ray_b.origin_in_world).norm();
     const Search backward =
@@ -384,17 +428,44 @@ Status FacePointOptions::Validate() const {
   return Status::Ok();
 }
 
-GreySampler::GreySampler(const cv::Mat& image) {
+GreySampler::GreySampler(const cv::Mat& image)
+    : GreySampler(image, cv::Rect(0, 0, image.cols, image.rows)) {}
+
+GreySampler::GreySampler(const cv::Mat& image, const cv::Rect& roi) {
+  const cv::Rect clipped = roi & cv::Rect(0, 0, image.cols, image.rows);
+  if (clipped.area() == 0) return;
+  offset_ = clipped.tl();
   cv::Mat grey8;
   if (image.channels() == 3) {
-    cv::cvtColor(image, grey8, cv::COLOR_RGB2GRAY);
+    cv::cvtColor(image(clipped), grey8, cv::COLOR_RGB2GRAY);
   } else {
-    grey8 = image;
+    grey8 = image(clipped);
   }
   grey8.convertTo(grey_, CV_32F);
 }
 
-float GreySampler::At(double x, double y) const {
+cv::Rect ProjectedBox(const Camera& camera, const TriangleMesh& mesh,
+                      const std::vector<std::uint32_t>& vertices, int margin_px, cv::Size size) {
+  double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+  for (std::uint32_t v : vertices) {
+    if (v >= mesh.vertices_in_world.size()) continue;
+    const auto pixel = camera.PixelFromWorld(mesh.vertices_in_world[v].cast<double>());
+    if (!pixel) continue;
+    x0 = std::min(x0, pixel->x());
+    y0 = std::min(y0, pixel->y());
+    x1 = std::max(x1, pixel->x());
+    y1 = std::max(y1, pixel->y());
+  }
+  if (x1 < x0) return {};
+  return cv::Rect(cv::Point(static_cast<int>(std::floor(x0)) - margin_px,
+                            static_cast<int>(std::floor(y0)) - margin_px),
+                  cv::Point(static_cast<int>(std::ceil(x1)) + margin_px + 1,
+                            static_cast<int>(std::ceil(y1)) + margin_px + 1)) &
+         cv::Rect(cv::Point(0, 0), size);
+}
+
+float GreySampler::At(double x_image, double y_image) const {
+  const double x = x_image - offset_.x, y = y_image - offset_.y;
   if (!(x >= 0 && y >= 0 && x <= grey_.cols - 1 && y <= grey_.rows - 1)) return kNaN;
   const int x0 = std::min(static_cast<int>(x), grey_.cols - 2);
   const int y0 = std::min(static_cast<int>(y), grey_.rows - 2);
@@ -575,11 +646,17 @@ Result<std::vector<FacePoint3d>> TriangulateFacePoints(const TriangleMesh& mesh,
     const int i = usable[k];
     View& view = prepared[i];
     view.camera = &views[i].camera;
-    view.grey = GreySampler(views[i].image);
+    // The face's pixels and what a search along a ray reaches from them (depth_margin_m: a few
+    // pixels in a neighbouring view).
+    const cv::Rect roi =
+        ProjectedBox(views[i].camera, mesh, face.vertices, kSearchMarginPx, views[i].image.size());
+    if (roi.area() == 0) return;
+    view.grey = GreySampler(views[i].image, roi);
+    view.roi = roi;
     if (views[i].image.channels() == 3) {
-      cv::cvtColor(views[i].image, view.grey8, cv::COLOR_RGB2GRAY);
+      cv::cvtColor(views[i].image(roi), view.grey8, cv::COLOR_RGB2GRAY);
     } else {
-      view.grey8 = views[i].image;
+      view.grey8 = views[i].image(roi);
     }
     corners[i] = FaceCorners(view, mesh, in_face, options);
   });

@@ -125,12 +125,22 @@ class GreySampler {
  public:
   GreySampler() = default;
   explicit GreySampler(const cv::Mat& image);  // CV_8UC3 RGB or CV_8UC1
-  // NaN outside the image.
+  // Only the pixels of `roi` (clipped to the image), for steps that look at one face of a UXGA
+  // view: converting the whole image per face and step cost more than the step's own work.
+  GreySampler(const cv::Mat& image, const cv::Rect& roi);
+  // Bilinear, in the full image's pixels; NaN outside the image (or the ROI).
   float At(double x, double y) const;
-  const cv::Mat& grey() const { return grey_; }
+  const cv::Mat& grey() const { return grey_; }  // the ROI's pixels
+  cv::Point offset() const { return offset_; }   // the ROI's top left in the image
 
  private:
   cv::Mat grey_;  // CV_32F
+  cv::Point offset_{0, 0};
 };
+
+// The bounding box of `vertices` of `mesh` in `camera`'s image, `margin_px` wider on each side,
+// clipped to an image of `size`; empty when none projects.
+cv::Rect ProjectedBox(const Camera& camera, const TriangleMesh& mesh,
+                      const std::vector<std::uint32_t>& vertices, int margin_px, cv::Size size);
 
 }  // namespace ensemble::gaze

@@ -105,7 +105,7 @@ class Scorer {
                         cv::Point(static_cast<int>(x1) + margin, static_cast<int>(y1) + margin)) &
                image;
       if (dv.roi.area() == 0) continue;
-      dv.grey = GreySampler(view.image);
+      dv.grey = GreySampler(view.image, dv.roi);  // a grid point outside has no depth either
       views_.push_back(std::move(dv));
     }
     ParallelFor(static_cast<int>(views_.size()), 0, [&](int i) {
