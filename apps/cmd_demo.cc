@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <numbers>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -445,7 +446,7 @@ Result<GazeCheck> CheckGazeAgainstTruth(const std::string& take, const std::stri
               (JsonVec3(t.at("gaze").at(0)) + JsonVec3(t.at("gaze").at(1))).normalized();
           const double c =
               std::clamp(JsonVec3(a.at("mean_gaze")).normalized().dot(truth_mean), -1.0, 1.0);
-          check.mean_gaze_error_deg.push_back(std::acos(c) * 180 / 3.14159265358979323846);
+          check.mean_gaze_error_deg.push_back(std::acos(c) * 180 / std::numbers::pi);
         }
       }
     }

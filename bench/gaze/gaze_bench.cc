@@ -4,11 +4,12 @@
 // each step's time.
 //
 //   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--face-surface]
-//              [--track] [--save DIR]
+//              [--track] [--no-head-profile] [--save DIR]
 //
 // Each frame's face search starts from the previous frame's faces (FaceHint) when the previous
 // frame was observed; --track gives every frame such hints (the frame before searched for
-// faces, untimed), as on a live take.
+// faces, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
+// plane and the face area (GazeEstimatorOptions::use_head_profile false).
 //
 // The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
 // the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
@@ -62,7 +63,7 @@ int Main(int argc, char** argv) {
   std::string save_dir;
   int every = 5, max_frames = 0;
   double px_per_mm = 4;
-  bool face_surface = false, track = false;
+  bool face_surface = false, track = false, head_profile = true;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -77,12 +78,15 @@ int Main(int argc, char** argv) {
       face_surface = true;
     } else if (a == "--track") {
       track = true;
+    } else if (a == "--no-head-profile") {
+      head_profile = false;
     } else if (a == "--save" && i + 1 < argc) {
       save_dir = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
-                   "[--px-per-mm S] [--face-surface] [--track] [--save DIR]\n");
+                   "[--px-per-mm S] [--face-surface] [--track] [--no-head-profile] "
+                   "[--save DIR]\n");
       return 2;
     }
   }
@@ -98,6 +102,7 @@ int Main(int argc, char** argv) {
   GazeEstimatorOptions options;
   options.frontal_image.pixels_per_mm = px_per_mm;
   options.face_surface = face_surface;
+  options.use_head_profile = head_profile;
   GazeEstimator estimator = GazeEstimator::Create(options).value();
 
   const int calibration_frames = static_cast<int>(0.8 * 25);

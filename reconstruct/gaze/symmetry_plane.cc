@@ -89,21 +89,7 @@ class Scorer {
       DepthView dv;
       dv.camera = &view.camera;
       dv.centre = view.camera.CentreInWorld();
-      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
-      for (std::uint32_t v : face.vertices) {
-        const auto pixel = view.camera.PixelFromWorld(mesh.vertices_in_world[v].cast<double>());
-        if (!pixel) continue;
-        x0 = std::min(x0, pixel->x());
-        y0 = std::min(y0, pixel->y());
-        x1 = std::max(x1, pixel->x());
-        y1 = std::max(y1, pixel->y());
-      }
-      if (x1 < x0) continue;
-      const int margin = 4;
-      const cv::Rect image(0, 0, view.image.cols, view.image.rows);
-      dv.roi = cv::Rect(cv::Point(static_cast<int>(x0) - margin, static_cast<int>(y0) - margin),
-                        cv::Point(static_cast<int>(x1) + margin, static_cast<int>(y1) + margin)) &
-               image;
+      dv.roi = ProjectedBox(view.camera, mesh, face.vertices, /*margin_px=*/4, view.image.size());
       if (dv.roi.area() == 0) continue;
       dv.grey = GreySampler(view.image, dv.roi);  // a grid point outside has no depth either
       views_.push_back(std::move(dv));
