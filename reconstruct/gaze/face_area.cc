@@ -205,7 +205,7 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
     const Eigen::Vector3d centre = camera.CentreInWorld();
     const cv::Rect image_rect(0, 0, view.image.cols, view.image.rows);
     cv::Mat grey;
-    std::vector<cv::Rect> searched_boxes;
+    bool searched = false;
     for (const Search& search : searches) {
       if (search.hint != nullptr &&
           search.hint->direction_in_world.dot(
@@ -234,7 +234,7 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
                                               static_cast<int>(std::ceil(max_y + pad)))) &
                            image_rect;
       if (box.area() == 0) continue;
-      searched_boxes.push_back(box);
+      searched = true;
       if (grey.empty()) grey = Grey(view.image);
       const double depth_m = depth_sum / projected;
       const double face_px = camera.intrinsics.fx * options_.face_width_m / depth_m;
@@ -272,7 +272,7 @@ Result<FaceAreaResult> FaceAreaFinder::Find(const TriangleMesh& mesh,
         }
       }
     }
-    if (!searched_boxes.empty()) ++result.views_searched;
+    if (searched) ++result.views_searched;
     // Votes: a vertex whose front side this camera sees is "seen" (searched there or not: the
     // hints leave out views the cascades would find nothing in); inside a detection, voted.
     std::vector<int> detections_here;

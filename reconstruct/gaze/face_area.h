@@ -117,7 +117,8 @@ class FaceAreaFinder {
   // answer (an empty result), not an error; a mesh without faces or a view without pixels is.
   // With `hints`, regions near a hint are searched only around it (regions without one in
   // full); when a hinted face is not found there, the whole frame is searched again, so a hint
-  // saves time but never loses a face. A view counts for a vertex's vote only where it searched.
+  // saves time but never loses a face. The votes count every view that sees a vertex, searched
+  // or not: a view left out is one the cascades would find no face in.
   Result<FaceAreaResult> Find(const TriangleMesh& mesh, const std::vector<GazeView>& views,
                               const std::vector<FaceHint>& hints = {});
 
