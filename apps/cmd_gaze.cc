@@ -160,6 +160,17 @@ int RunGaze(const GazeFlags& flags) {
   const std::vector<std::string>& actors = take_actors.actors;
   const std::string& naming = take_actors.naming;
 
+  // Each frame's face search starts from the frame observed before, `step` frames back at the
+  // take's rate: the farther back, the farther a head may have moved (a light take of every 8th
+  // frame leaves 0.32 s), so the search round a hint widens beyond one 25 Hz frame's, up to
+  // 25 cm (wider crops cost nearly a full search, and lost a face in the demo's every-25th take),
+  // and the symmetry plane is searched afresh when the last one is more than two frames old.
+  constexpr double kHeadSpeed_m_per_s = 0.5, kMaxHintRadius_m = 0.25;
+  const double gap_s = flags.step / std::max(manifest.fps, 1e-3);
+  options.face_area.hint_radius_m = std::clamp(
+      options.face_area.hint_radius_m + kHeadSpeed_m_per_s * (gap_s - 1.0 / 25),
+      options.face_area.hint_radius_m, std::max(kMaxHintRadius_m, options.face_area.hint_radius_m));
+  options.track_symmetry_plane = gap_s <= 2.0 / 25 + 1e-9;
   Result<gaze::GazeEstimator> estimator = gaze::GazeEstimator::Create(options);
   if (!estimator.ok()) return Fail(estimator.status());
 

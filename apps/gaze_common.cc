@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <mutex>
 #include <regex>
@@ -482,7 +483,8 @@ reconstruct::JobFunction MakeGazeJobFunction(
   struct State {
     std::mutex mutex;
     std::optional<gaze::GazeEstimator> estimator;
-    std::vector<gaze::FaceHint> hints;  // the last frame set's faces
+    std::vector<gaze::FaceHint> hints;          // the last frame set's faces
+    std::optional<std::int64_t> hints_trigger;  // and its trigger
   };
   auto state = std::make_shared<State>();
   return [reconstructor, calibration, options,
@@ -504,9 +506,16 @@ reconstruct::JobFunction MakeGazeJobFunction(
       ENSEMBLE_ASSIGN_OR_RETURN(gaze::GazeEstimator e, gaze::GazeEstimator::Create(options));
       state->estimator.emplace(std::move(e));
     }
+    // Workers share a take's frame sets: the last one this worker saw may be frames back, and
+    // a symmetry plane more than two frames old no longer seeds the face's (as ensemble gaze).
+    const std::int64_t trigger = job.meta.trigger_index.value();
+    if (state->hints_trigger && std::abs(trigger - *state->hints_trigger) > 2) {
+      for (gaze::FaceHint& hint : state->hints) hint.symmetry_normal_in_world.setZero();
+    }
     ENSEMBLE_ASSIGN_OR_RETURN(const gaze::FrameObservation observed,
                               state->estimator->Observe(r.mesh, views, state->hints));
     state->hints = gaze::FaceHintsOf(observed);
+    state->hints_trigger = trigger;
     const Clock::time_point t_identity = Clock::now();
 
     // Faces to actors: each calibrated actor's reference registered on each face; the pairs

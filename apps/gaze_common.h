@@ -42,7 +42,7 @@ struct GazeFlags {
   std::int64_t last = -1;
   int step = 1;
   std::string straight_ahead = "0-19";
-  double px_per_mm = 4;
+  double px_per_mm = gaze::FrontalImageOptions().pixels_per_mm;
   std::string iris_depth = "eyeball";
 };
 int RunGaze(const GazeFlags& flags);  // an exit code (apps/commands.h); progress on stderr

@@ -3,9 +3,12 @@
 //
 //   face_area_bench [--scenario handshake] [--every 10] [--track] [--lbp] [--frontal FILE]
 //                   [--profile FILE] [--scale-step S] [--neighbours N] [--face-px P]
+//                   [--hint-age N] [--hint-radius M]
 //
 // --track times each frame's search with the previous frame's faces as hints (the previous
-// frame searched in full, untimed), as a tracker on consecutive frames does. The others set
+// frame searched in full, untimed), as a tracker on consecutive frames does; --hint-age N takes
+// the hints from N frames before instead (a take observed every Nth frame), --hint-radius sets
+// FaceAreaOptions::hint_radius_m. The others set
 // FaceAreaOptions, to compare cascades: --lbp swaps both for OpenCV's LBP ones, --frontal and
 // --profile name one, --face-px is detect_face_px.
 //
@@ -35,6 +38,7 @@ int Main(int argc, char** argv) {
   int every = 10;
   FaceAreaOptions options;
   bool track = false;
+  int hint_age = 1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -56,11 +60,15 @@ int Main(int argc, char** argv) {
       options.detect_face_px = std::atof(argv[++i]);
     } else if (a == "--scale-step" && i + 1 < argc) {
       options.cascade_scale_step = std::atof(argv[++i]);
+    } else if (a == "--hint-age" && i + 1 < argc) {
+      hint_age = std::max(1, std::atoi(argv[++i]));
+    } else if (a == "--hint-radius" && i + 1 < argc) {
+      options.hint_radius_m = std::atof(argv[++i]);
     } else {
       std::fprintf(stderr,
                    "usage: face_area_bench [--scenario NAME] [--every N] [--track] [--lbp] "
                    "[--frontal FILE] [--profile FILE] [--scale-step S] [--neighbours N] "
-                   "[--face-px P]\n");
+                   "[--face-px P] [--hint-age N] [--hint-radius M]\n");
       return 2;
     }
   }
@@ -79,12 +87,12 @@ int Main(int argc, char** argv) {
   int eligible = 0, found = 0, false_faces = 0, turned_away = 0, found_turned_away = 0;
   int hinted = 0;
   std::vector<double> direction_errors_deg, centre_errors_m, find_ms, full_ms;
-  for (int frame = track ? 1 : 0; frame < scenario->frame_count; frame += every) {
+  for (int frame = track ? hint_age : 0; frame < scenario->frame_count; frame += every) {
     std::vector<FaceHint> hints;
     if (track) {
-      const sim::SceneFrame before = sim::SampleScene(*scenario, plan, frame - 1);
+      const sim::SceneFrame before = sim::SampleScene(*scenario, plan, frame - hint_age);
       const testing::RenderedScene scene =
-          testing::RenderActors(before.actors, testing::AllCameras(), frame - 1);
+          testing::RenderActors(before.actors, testing::AllCameras(), frame - hint_age);
       hints = HintsFrom(finder.Find(scene.mesh, scene.views).value().faces);
     }
     const sim::SceneFrame scene_frame = sim::SampleScene(*scenario, plan, frame);

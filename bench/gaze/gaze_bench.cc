@@ -3,13 +3,16 @@
 // and its horizontal and vertical parts in the head's frame), how often a gaze is found, and
 // each step's time.
 //
-//   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 4] [--face-surface]
-//              [--track] [--no-head-profile] [--save DIR]
+//   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 2] [--face-surface]
+//              [--track] [--no-head-profile] [--eyes] [--save DIR]
 //
-// Each frame's face search starts from the previous frame's faces (FaceHint) when the previous
-// frame was observed; --track gives every frame such hints (the frame before searched for
-// faces, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
-// plane and the face area (GazeEstimatorOptions::use_head_profile false).
+// Each frame's face search and symmetry plane start from the previous frame's faces (FaceHint)
+// when the previous frame was observed; --track gives every frame such hints (the frame before
+// observed, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
+// plane and the face area (GazeEstimatorOptions::use_head_profile false). --eyes prints, per
+// measured frame and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
+// against the truth, both in the estimated face frame (mm, y to the actor's left, z up), and
+// their medians: which of the two carries an eye's error.
 //
 // The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
 // the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
@@ -34,6 +37,7 @@
 #include "bench/bench_stats.h"
 #include "core/memory.h"
 #include "reconstruct/gaze/gaze_estimator.h"
+#include "simulators/actor.h"
 #include "simulators/scenario.h"
 #include "tests/gaze/sim_views.h"
 
@@ -56,14 +60,17 @@ Eigen::Vector2d YawPitch(const Eigen::Vector3d& d_in_world, const sim::PosedActo
 struct Measured {
   int frames = 0, found = 0;
   std::vector<double> angle_deg[2], horizontal_deg[2], vertical_deg[2], mean_gaze_deg;
+  // Estimate minus truth in the estimated face frame (mm): the iris centre's and the eyeball
+  // centre's y and z.
+  std::vector<double> iris_dy_mm[2], iris_dz_mm[2], centre_dy_mm[2], centre_dz_mm[2];
 };
 
 int Main(int argc, char** argv) {
   std::string scenario_name = "handshake";
   std::string save_dir;
   int every = 5, max_frames = 0;
-  double px_per_mm = 4;
-  bool face_surface = false, track = false, head_profile = true;
+  double px_per_mm = FrontalImageOptions().pixels_per_mm;
+  bool face_surface = false, track = false, head_profile = true, eyes = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -80,13 +87,16 @@ int Main(int argc, char** argv) {
       track = true;
     } else if (a == "--no-head-profile") {
       head_profile = false;
+    } else if (a == "--eyes") {
+      eyes = true;
+
     } else if (a == "--save" && i + 1 < argc) {
       save_dir = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
                    "[--px-per-mm S] [--face-surface] [--track] [--no-head-profile] "
-                   "[--save DIR]\n");
+                   "[--eyes] [--save DIR]\n");
       return 2;
     }
   }
@@ -109,11 +119,10 @@ int Main(int argc, char** argv) {
   const int last =
       max_frames > 0 ? std::min(max_frames, scenario->frame_count) : scenario->frame_count;
   // Per actor: straight-ahead observations, then measured frames with their truth.
-  std::array<std::vector<FaceObservation>, 2> ahead;
-  std::array<std::vector<std::pair<FaceObservation, sim::PosedActor>>, 2> measured;
+  using Observed = std::vector<std::pair<FaceObservation, sim::PosedActor>>;
+  std::array<Observed, 2> ahead, measured;
   std::vector<GazeStepTimes> times;
   std::vector<double> faces_per_frame;
-  FaceAreaFinder finder = FaceAreaFinder::Create(options.face_area).value();
   std::vector<FaceHint> hints;
   int previous = -2, hinted = 0;
   for (int frame = 0; frame < last; frame += frame < calibration_frames ? 2 : every) {
@@ -122,7 +131,8 @@ int Main(int argc, char** argv) {
       const sim::SceneFrame before = sim::SampleScene(*scenario, plan, frame - 1);
       const testing::RenderedScene scene =
           testing::RenderActors(before.actors, testing::AllCameras(), frame - 1);
-      hints = HintsFrom(finder.Find(scene.mesh, scene.views).value().faces);
+      const auto before_observed = estimator.Observe(scene.mesh, scene.views);
+      if (before_observed.ok()) hints = FaceHintsOf(*before_observed);
     }
     const sim::SceneFrame scene_frame = sim::SampleScene(*scenario, plan, frame);
     const testing::RenderedScene scene =
@@ -178,7 +188,7 @@ int Main(int argc, char** argv) {
                     bgr);
       }
       if (frame < calibration_frames) {
-        ahead[a].push_back(*best);
+        ahead[a].push_back({*best, actor});
       } else {
         measured[a].push_back({*best, actor});
       }
@@ -189,7 +199,7 @@ int Main(int argc, char** argv) {
   for (int a = 0; a < 2; ++a) {
     // The anchors follow the face's texture from the actor's first straight-ahead face.
     const FaceObservation* reference = nullptr;
-    for (const FaceObservation& o : ahead[a]) {
+    for (const auto& [o, actor] : ahead[a]) {
       if (reference == nullptr && o.eyes_found()) reference = &o;
     }
     int registered = 0, tried = 0;
@@ -202,12 +212,12 @@ int Main(int argc, char** argv) {
         if (s.ok()) ++registered;
         if (!s.ok()) std::printf("  %s\n", s.message().c_str());
       };
-      for (FaceObservation& o : ahead[a]) move(&o);
+      for (auto& [o, actor] : ahead[a]) move(&o);
       for (auto& [o, actor] : measured[a]) move(&o);
       std::printf("actor %d: anchors registered on %d of %d faces\n", a, registered, tried);
     }
     std::vector<const FaceObservation*> pointers;
-    for (const FaceObservation& o : ahead[a]) pointers.push_back(&o);
+    for (const auto& [o, actor] : ahead[a]) pointers.push_back(&o);
     auto models = CalibrateEyeballs(pointers, options.calibration);
     std::array<EyeballModel, 2> eyeballs = {options.typical_eyeball, options.typical_eyeball};
     if (models.ok()) {
@@ -221,11 +231,13 @@ int Main(int argc, char** argv) {
       std::printf("actor %d: calibration failed (%s); the typical eyeball stands in\n", a,
                   models.status().message().c_str());
     }
-    Measured m;
-    for (const auto& [o, actor] : measured[a]) {
+    // The straight-ahead frames too, with --eyes: what the calibration saw.
+    Measured measured_eyes, ahead_eyes;
+    auto measure = [&](const FaceObservation& o, const sim::PosedActor& actor, Measured& m,
+                       const char* tag) {
       ++m.frames;
       const Gaze gaze = GazeFromObservation(o, eyeballs, options.iris_depth);
-      if (!(gaze.confidence > 0)) continue;
+      if (!(gaze.confidence > 0)) return;
       ++m.found;
       const Rigid3d& world_from_face = o.face_frame.world_from_face;
       for (int e = 0; e < 2; ++e) {
@@ -236,12 +248,35 @@ int Main(int argc, char** argv) {
         const Eigen::Vector2d d = YawPitch(g, actor) - YawPitch(t, actor);
         m.horizontal_deg[e].push_back(std::abs(d.x()) * kDeg);
         m.vertical_deg[e].push_back(std::abs(d.y()) * kDeg);
+        const Rigid3d face_from_world = world_from_face.Inverse();
+        const Eigen::Vector3d centre = face_from_world * actor.eye_centre_in_world[e];
+        const Eigen::Vector3d iris =
+            face_from_world * (actor.eye_centre_in_world[e] + sim::body::kEyeRadius * t);
+        const Eigen::Vector3d d_iris = 1e3 * (gaze.eyes[e].iris_centre_in_face - iris);
+        const Eigen::Vector3d d_centre = 1e3 * (gaze.eyes[e].eyeball_centre_in_face - centre);
+        m.iris_dy_mm[e].push_back(d_iris.y());
+        m.iris_dz_mm[e].push_back(d_iris.z());
+        m.centre_dy_mm[e].push_back(d_centre.y());
+        m.centre_dz_mm[e].push_back(d_centre.z());
+        if (eyes) {
+          std::printf(
+              "  %sactor %d eye %d: %.1f° | iris y %+.1f z %+.1f mm (truth y %.1f z %.1f) | "
+              "centre y %+.1f z %+.1f mm | truth gaze yaw %.0f° pitch %.0f°\n",
+              tag, a, e, m.angle_deg[e].back(), d_iris.y(), d_iris.z(), 1e3 * iris.y(),
+              1e3 * iris.z(), d_centre.y(), d_centre.z(), YawPitch(t, actor).x() * kDeg,
+              YawPitch(t, actor).y() * kDeg);
+        }
       }
       const Eigen::Vector3d truth_mean =
           (actor.gaze_in_world[0] + actor.gaze_in_world[1]).normalized();
       m.mean_gaze_deg.push_back(
           std::acos(std::clamp(gaze.mean_gaze_in_world.dot(truth_mean), -1.0, 1.0)) * kDeg);
+    };
+    if (eyes) {
+      for (const auto& [o, actor] : ahead[a]) measure(o, actor, ahead_eyes, "ahead ");
     }
+    for (const auto& [o, actor] : measured[a]) measure(o, actor, measured_eyes, "");
+    const Measured& m = measured_eyes;
     std::printf("actor %d: gaze on %d of %d measured frames\n", a, m.found, m.frames);
     const char* names[2] = {"left ", "right"};
     for (int e = 0; e < 2; ++e) {
@@ -252,6 +287,15 @@ int Main(int argc, char** argv) {
           Percentile(m.angle_deg[e], 0.9), Percentile(m.horizontal_deg[e], 0.5),
           Percentile(m.horizontal_deg[e], 0.9), Percentile(m.vertical_deg[e], 0.5),
           Percentile(m.vertical_deg[e], 0.9));
+    }
+    if (eyes) {
+      for (int e = 0; e < 2; ++e) {
+        std::printf(
+            "  %s eye, estimate − truth (median mm): iris y %+.2f z %+.2f, centre y %+.2f z "
+            "%+.2f\n",
+            names[e], Percentile(m.iris_dy_mm[e], 0.5), Percentile(m.iris_dz_mm[e], 0.5),
+            Percentile(m.centre_dy_mm[e], 0.5), Percentile(m.centre_dz_mm[e], 0.5));
+      }
     }
     std::printf("  mean gaze: median %.1f° p90 %.1f°\n", Percentile(m.mean_gaze_deg, 0.5),
                 Percentile(m.mean_gaze_deg, 0.9));

@@ -133,7 +133,7 @@ std::vector<std::vector<std::uint32_t>> UpperBodyRegions(const TriangleMesh& mes
 std::vector<FaceHint> HintsFrom(const std::vector<FaceArea>& faces) {
   std::vector<FaceHint> hints;
   for (const FaceArea& face : faces)
-    hints.push_back({face.centre_in_world, face.direction_in_world});
+    hints.push_back({face.centre_in_world, face.direction_in_world, {0, 0, 0}, {0, 0, 0}});
   return hints;
 }
 

@@ -69,9 +69,11 @@ struct FaceAreaOptions {
   // A face area smaller than this (m²) is a stray patch, not a face.
   double min_face_area_m2 = 0.004;
   // With hints (faces of a recent frame), a region holding a hint is searched only within
-  // `hint_radius_m` of it (a head moves centimetres between frames), and only in views within
-  // `hint_max_view_deg` of its direction (the cascades find no face seen from further round).
-  double hint_radius_m = 0.25;
+  // `hint_radius_m` of it (a head moves centimetres between frames; a face missed there is
+  // searched for in full), and only in views within `hint_max_view_deg` of its direction (the
+  // cascades find no face seen from further round). 0.15 m searches a box two faces wide: 57 %
+  // of the time of 0.25 m's, every face still found (face_area_bench --track).
+  double hint_radius_m = 0.15;
   double hint_max_view_deg = 90;
 
   Status Validate() const;
@@ -104,6 +106,10 @@ struct FaceAreaResult {
 struct FaceHint {
   Eigen::Vector3d centre_in_world = Eigen::Vector3d::Zero();
   Eigen::Vector3d direction_in_world = Eigen::Vector3d::UnitX();
+  // Its symmetry plane then, where one was found (GazeEstimator searches the next one near it):
+  // the normal, to the actor's left, and a point on it; a zero normal where none was.
+  Eigen::Vector3d symmetry_normal_in_world = Eigen::Vector3d::Zero();
+  Eigen::Vector3d symmetry_point_in_world = Eigen::Vector3d::Zero();
 };
 std::vector<FaceHint> HintsFrom(const std::vector<FaceArea>& faces);
 

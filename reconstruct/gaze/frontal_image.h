@@ -26,8 +26,8 @@
 // (y, z) = (±31, +30) mm, and the default 140 × 160 mm window centred on the origin holds both
 // eyes, the brows and the mouth.
 //
-// Cost: about 155 ms of one (slow, shared) core for the default window and 16 UXGA views, most
-// of it the per-pixel, per-view loop; it runs on `threads` threads.
+// Cost: about 19 ms at 2 px/mm (75 ms at 4) for the default window and 16 UXGA views on this
+// 2-core machine, most of it the per-pixel, per-view loop; it runs on `threads` threads.
 #pragma once
 
 #include <cstdint>
@@ -46,9 +46,10 @@ namespace ensemble::gaze {
 
 struct FrontalImageOptions {
   // The super-resolution: output pixels per millimetre on the face's y–z plane. The UXGA ring
-  // at 3 m sees about 0.35 px/mm, so 4 px/mm is an 11× magnification; the iris locator wants
-  // the iris (5.75 mm radius) at 3–16 px.
-  double pixels_per_mm = 4;
+  // at 3 m sees about 0.35 px/mm, so 2 px/mm is a 5.7× magnification; the iris locator wants
+  // the iris (5.75 mm radius) at 3–16 px. 4 px/mm gave the same gaze over the handshake at four
+  // times the cost (reconstruct/gaze/README.md).
+  double pixels_per_mm = 2;
   // The window on the face frame's y–z plane, in millimetres: its size and its centre.
   double width_mm = 140;
   double height_mm = 160;

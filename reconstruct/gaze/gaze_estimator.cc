@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <utility>
 
 namespace ensemble::gaze {
@@ -72,9 +73,16 @@ Result<GazeEstimator> GazeEstimator::Create(const GazeEstimatorOptions& options)
 }
 
 std::vector<FaceHint> FaceHintsOf(const FrameObservation& frame) {
-  std::vector<FaceArea> faces;
-  for (const FaceObservation& o : frame.faces) faces.push_back(o.face);
-  return HintsFrom(faces);
+  std::vector<FaceHint> hints;
+  for (const FaceObservation& o : frame.faces) {
+    FaceHint hint{o.face.centre_in_world, o.face.direction_in_world, {0, 0, 0}, {0, 0, 0}};
+    if (o.symmetry_plane_found) {
+      hint.symmetry_normal_in_world = o.symmetry_plane.normal_in_world;
+      hint.symmetry_point_in_world = o.symmetry_plane.point_in_world;
+    }
+    hints.push_back(hint);
+  }
+  return hints;
 }
 
 Result<FrameObservation> GazeEstimator::Observe(const TriangleMesh& mesh,
@@ -88,14 +96,28 @@ Result<FrameObservation> GazeEstimator::Observe(const TriangleMesh& mesh,
   }
   frame.views_searched = areas.views_searched;
   frame.hinted = areas.hinted;
+  const double hint_radius_m = options_.face_area.hint_radius_m;
   for (const FaceArea& face : areas.faces) {
-    frame.faces.push_back(ObserveFace(mesh, views, face, &frame.times));
+    // The plane of the nearest hint that has one.
+    std::optional<SymmetryPlane> prior;
+    double nearest_m = hint_radius_m;
+    for (const FaceHint& hint : hints) {
+      if (!options_.track_symmetry_plane) break;
+      const double d = (hint.centre_in_world - face.centre_in_world).norm();
+      if (d > nearest_m || hint.symmetry_normal_in_world.squaredNorm() == 0) continue;
+      nearest_m = d;
+      prior = SymmetryPlane{};
+      prior->normal_in_world = hint.symmetry_normal_in_world;
+      prior->point_in_world = hint.symmetry_point_in_world;
+    }
+    frame.faces.push_back(ObserveFace(mesh, views, face, prior ? &*prior : nullptr, &frame.times));
   }
   return frame;
 }
 
 FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
                                            const std::vector<GazeView>& views, const FaceArea& face,
+                                           const SymmetryPlane* plane_prior,
                                            GazeStepTimes* times) const {
   FaceObservation o;
   o.face = face;
@@ -108,7 +130,8 @@ FaceObservation GazeEstimator::ObserveFace(const TriangleMesh& mesh,
   o.feature_points = static_cast<int>(points.size());
   {
     StepTimer timer(&times->symmetry_plane_s);
-    auto plane = EstimateSymmetryPlane(mesh, face, views, points, options_.symmetry_plane);
+    auto plane =
+        EstimateSymmetryPlane(mesh, face, views, points, options_.symmetry_plane, plane_prior);
     if (plane.ok()) {
       o.symmetry_plane_found = true;
       o.symmetry_plane = *plane;

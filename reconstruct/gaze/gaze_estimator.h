@@ -59,6 +59,10 @@ struct GazeEstimatorOptions {
   // The head's profile (FaceFrameFromHeadProfile) fixes the face frame's pitch and origin;
   // false keeps the face area's.
   bool use_head_profile = true;
+  // A hint's symmetry plane seeds the face's (EstimateSymmetryPlane's prior). For hints a frame
+  // or two old: a plane a second old may be far from the face's, and the seeded search, which
+  // draws fewer pairs, then missed it (a frame without eyes in the demo's every-25th take).
+  bool track_symmetry_plane = true;
   // With EyeLocator::kDarkBlob the frontal image has no eye corners; these fixed points of the
   // face frame stand in for them (the eyeball model's t and s are then the eyeball's place in
   // the face frame): per eye, at height z = anchor_height_mm and y = ±(anchor_offset_mm ∓
@@ -158,7 +162,9 @@ class GazeEstimator {
 
   // Every face of the frame, observed. No face is an empty result; a mesh or views the steps
   // cannot use (no triangles, no views, a view without pixels) is an error. `hints` (the faces
-  // of a recent frame, FaceHintsOf) narrow the face detection's search: see FaceAreaFinder.
+  // of a recent frame, FaceHintsOf) narrow the face detection's search (see FaceAreaFinder) and,
+  // with track_symmetry_plane, the symmetry plane's: a face within the face area's hint_radius_m
+  // of a hint with a plane searches near that plane (EstimateSymmetryPlane's prior).
   Result<FrameObservation> Observe(const TriangleMesh& mesh, const std::vector<GazeView>& views,
                                    const std::vector<FaceHint>& hints = {});
 
@@ -167,7 +173,8 @@ class GazeEstimator {
  private:
   GazeEstimator() = default;
   FaceObservation ObserveFace(const TriangleMesh& mesh, const std::vector<GazeView>& views,
-                              const FaceArea& face, GazeStepTimes* times) const;
+                              const FaceArea& face, const SymmetryPlane* plane_prior,
+                              GazeStepTimes* times) const;
 
   GazeEstimatorOptions options_;
   std::shared_ptr<FaceAreaFinder> finder_;

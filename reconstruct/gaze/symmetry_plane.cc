@@ -6,8 +6,11 @@
 #include <functional>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <string>
+
+#include <Eigen/Geometry>
 
 #include "core/parallel.h"
 
@@ -410,13 +413,21 @@ Status SymmetryPlaneOptions::Validate() const {
         "symmetry plane: refine_candidates must be >= 0, refine_evaluations >= 4 and the "
         "refinement steps positive");
   }
+  if (tracked_hypotheses < 1 || tracked_refine_candidates < 0 ||
+      !(tracked_sweep_yaw_deg >= 0 && tracked_sweep_yaw_deg < 90) ||
+      !(tracked_sweep_offset_m >= 0)) {
+    return InvalidArgument(
+        "symmetry plane: tracked_hypotheses must be >= 1, tracked_refine_candidates >= 0, "
+        "tracked_sweep_yaw_deg in [0, 90) and tracked_sweep_offset_m >= 0");
+  }
   return Status::Ok();
 }
 
 Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const FaceArea& face,
                                             const std::vector<GazeView>& views,
                                             const std::vector<FacePoint3d>& points,
-                                            const SymmetryPlaneOptions& options) {
+                                            const SymmetryPlaneOptions& options,
+                                            const SymmetryPlane* prior) {
   ENSEMBLE_RETURN_IF_ERROR(options.Validate());
   ENSEMBLE_RETURN_IF_ERROR(CheckInput(mesh, face, views));
   if (points.size() < 4) {
@@ -455,6 +466,20 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
     plane->d = plane->n.dot(0.5 * (pi + pj));
     return std::abs(plane->n.dot(face.centre_in_world) - plane->d) <= options.max_centre_offset_m;
   };
+  auto admissible_plane = [&](const Plane& plane) {
+    return std::abs(plane.n.dot(forward)) <= max_forward && std::abs(plane.n.z()) <= max_up &&
+           std::abs(plane.n.dot(face.centre_in_world) - plane.d) <= options.max_centre_offset_m;
+  };
+  std::optional<Plane> tracked;
+  if (prior != nullptr && prior->normal_in_world.norm() > 0) {
+    Plane plane;
+    plane.n = prior->normal_in_world.normalized();
+    plane.d = plane.n.dot(prior->point_in_world);
+    if (admissible_plane(plane)) tracked = plane;
+  }
+  const int hypotheses = tracked ? options.tracked_hypotheses : options.hypotheses;
+  const int refine_candidates =
+      tracked ? options.tracked_refine_candidates : options.refine_candidates;
   std::vector<Plane> planes;
   std::vector<std::pair<int, int>> plane_pairs;
   auto consider = [&](int i, int j) {
@@ -464,18 +489,17 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
     planes.push_back(plane);
     plane_pairs.emplace_back(i, j);
   };
-  if (all_pairs <= options.hypotheses * 4L) {
-    for (int i = 0; i < n && static_cast<int>(planes.size()) < options.hypotheses; ++i) {
-      for (int j = i + 1; j < n && static_cast<int>(planes.size()) < options.hypotheses; ++j) {
+  if (all_pairs <= hypotheses * 4L) {
+    for (int i = 0; i < n && static_cast<int>(planes.size()) < hypotheses; ++i) {
+      for (int j = i + 1; j < n && static_cast<int>(planes.size()) < hypotheses; ++j) {
         consider(i, j);
       }
     }
   } else {
     std::mt19937 random(options.seed);
     std::uniform_int_distribution<int> pick(0, n - 1);
-    const long max_draws = 50L * options.hypotheses;
-    for (long draw = 0; draw < max_draws && static_cast<int>(planes.size()) < options.hypotheses;
-         ++draw) {
+    const long max_draws = 50L * hypotheses;
+    for (long draw = 0; draw < max_draws && static_cast<int>(planes.size()) < hypotheses; ++draw) {
       const int i = pick(random), j = pick(random);
       if (i != j) consider(std::min(i, j), std::max(i, j));
     }
@@ -485,7 +509,30 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
   std::vector<Plane> sweep;
   const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
   const Eigen::Vector3d left = up.cross(forward);
-  if (options.sweep_yaw_step_deg > 0 && options.sweep_offset_step_m > 0 && left.norm() > 1e-6) {
+  if (tracked) {
+    planes.push_back(*tracked);
+    plane_pairs.emplace_back(-1, -1);
+    // About the prior: its normal turned about world up, its offset from the face centre kept.
+    const double offset_at_centre = tracked->n.dot(face.centre_in_world) - tracked->d;
+    const int yaw_steps =
+        options.sweep_yaw_step_deg > 0
+            ? static_cast<int>(options.tracked_sweep_yaw_deg / options.sweep_yaw_step_deg)
+            : 0;
+    const int offset_steps =
+        options.sweep_offset_step_m > 0
+            ? static_cast<int>(options.tracked_sweep_offset_m / options.sweep_offset_step_m)
+            : 0;
+    for (int y = -yaw_steps; y <= yaw_steps; ++y) {
+      Plane plane;
+      plane.n = Eigen::AngleAxisd(y * options.sweep_yaw_step_deg * kDegToRad, up) * tracked->n;
+      for (int o = -offset_steps; o <= offset_steps; ++o) {
+        plane.d =
+            plane.n.dot(face.centre_in_world) - offset_at_centre + o * options.sweep_offset_step_m;
+        if (admissible_plane(plane)) sweep.push_back(plane);
+      }
+    }
+  } else if (options.sweep_yaw_step_deg > 0 && options.sweep_offset_step_m > 0 &&
+             left.norm() > 1e-6) {
     const int yaw_steps = static_cast<int>(options.sweep_yaw_deg / options.sweep_yaw_step_deg);
     const int offset_steps =
         static_cast<int>(options.max_centre_offset_m / options.sweep_offset_step_m);
@@ -531,7 +578,7 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
   // The best distinct hypotheses, refined.
   std::vector<int> candidates;
   for (int h : order) {
-    if (static_cast<int>(candidates.size()) >= std::max(options.refine_candidates, 1)) break;
+    if (static_cast<int>(candidates.size()) >= std::max(refine_candidates, 1)) break;
     bool distinct = true;
     for (int c : candidates) {
       if (std::abs(planes[h].n.dot(planes[c].n)) > std::cos(2 * kDegToRad) &&
@@ -547,7 +594,7 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
     const Plane& start = planes[candidates[c]];
     refined[c] = start;
     refined_cost[c] = scorer.Cost(start);
-    if (options.refine_candidates == 0) return;
+    if (refine_candidates == 0) return;
     PlaneParameterization param;
     param.n0 = start.n;
     param.e1 = start.n.cross(forward).normalized();
@@ -560,10 +607,7 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
         [&](const Eigen::Vector3d& p) {
           const Plane plane = param.At(p);
           // Planes outside the hypotheses' constraints are not symmetry planes of this face.
-          if (std::abs(plane.n.dot(forward)) > max_forward || std::abs(plane.n.z()) > max_up ||
-              std::abs(plane.n.dot(face.centre_in_world) - plane.d) > options.max_centre_offset_m) {
-            return 10.0 + options.outside_cost;
-          }
+          if (!admissible_plane(plane)) return 10.0 + options.outside_cost;
           return scorer.Cost(plane);
         },
         Eigen::Vector3d::Zero(), step, options.refine_evaluations, &value);
@@ -579,7 +623,7 @@ Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const Face
   out.score = scorer.Cost(refined[best], -1, -1, &per_point);
   out.hypothesis_score = costs[order.front()];
   out.points = n;
-  out.hypotheses = static_cast<int>(pair_planes + sweep.size());
+  out.hypotheses = static_cast<int>(pair_planes + sweep.size() + (tracked ? 1 : 0));
   out.inliers = static_cast<int>(std::count_if(per_point.begin(), per_point.end(), [&](double d) {
     return d < options.inlier_dissimilarity;
   }));

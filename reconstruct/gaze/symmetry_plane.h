@@ -86,6 +86,15 @@ struct SymmetryPlaneOptions {
   int refine_evaluations = 160;
   double refine_step_deg = 3;
   double refine_step_m = 0.003;
+  // With a prior (the same face's plane on a recent frame; a head turns a few degrees between
+  // frames): `tracked_hypotheses` pairs, the sweep turned about the prior's normal by up to
+  // `tracked_sweep_yaw_deg` and shifted by up to `tracked_sweep_offset_m` from it (the same
+  // steps), the prior itself a hypothesis, and `tracked_refine_candidates` refined. A third of
+  // the untracked search's work; the pairs still find a plane the prior is far from.
+  int tracked_hypotheses = 150;
+  double tracked_sweep_yaw_deg = 12;
+  double tracked_sweep_offset_m = 0.01;
+  int tracked_refine_candidates = 2;
 
   Status Validate() const;
 };
@@ -107,13 +116,15 @@ struct SymmetryPlane {
   }
 };
 
-// The symmetry plane of the face area from its feature points (TriangulateFacePoints). Fewer
+// The symmetry plane of the face area from its feature points (TriangulateFacePoints), searched
+// near `prior` when one is given and meets the hypotheses' constraints (else as without). Fewer
 // than four points, or no hypothesis that meets the constraints, is an error (FailedPrecondition)
 // that says so; bad options, an empty face area or a view without pixels are InvalidArgument.
 Result<SymmetryPlane> EstimateSymmetryPlane(const TriangleMesh& mesh, const FaceArea& face,
                                             const std::vector<GazeView>& views,
                                             const std::vector<FacePoint3d>& points,
-                                            const SymmetryPlaneOptions& options);
+                                            const SymmetryPlaneOptions& options,
+                                            const SymmetryPlane* prior = nullptr);
 
 // Eq. 13 for one plane: the mean grid dissimilarity of the points against their mirror images
 // (and, if asked, each point's d_pk). For diagnostics and tests; EstimateSymmetryPlane uses the

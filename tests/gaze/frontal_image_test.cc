@@ -269,7 +269,8 @@ TEST(FrontalImage, MatchesTheSimulatorsFrontalViewAndPutsTheIrisesOnTheTruth) {
                         {{0.3, -0.2}, 11.25, 30, 0.3},  // between two cameras, looking left, up
                         {{-0.2, 0.3}, 100, -35, -0.4},  // looking right and down
                         {{0.4, 0.1}, 215, 20, 0}};
-  const FrontalImageOptions options;
+  FrontalImageOptions options;
+  options.pixels_per_mm = 4;  // the sizes and pixel counts below are at 4 px/mm
   double darkest_sum_mm = 0, darkest_vs_reference_sum_mm = 0;
   int eyes = 0;
   for (const Case& c : cases) {
@@ -381,6 +382,7 @@ TEST(FrontalImage, OccludedViewsDoNotPaintTheFace) {
   const TriangleMesh a_mesh = sim::ActorMesh(actor);
   const FaceFrame face = TruthFace(actor);
   FrontalImageOptions options;
+  options.pixels_per_mm = 4;  // the pixel counts below are at 4 px/mm
   const FrontalImage reference = RenderFrontalImage(a_mesh, face, alone.views, options).value();
   const FrontalImage occluded =
       RenderFrontalImage(a_mesh, face, both.views, options, &both.mesh).value();
@@ -510,7 +512,7 @@ TEST(FrontalImage, PixelMappingIsAPhotoOfTheFace) {
   EXPECT_NEAR(f.FaceFromPixel(-0.5, -0.5).y(), 0.08, 1e-12);
 }
 
-// The cost at the default window (140 × 160 mm at 4 px/mm) with 16 views.
+// The cost at the default window (140 × 160 mm at 2 px/mm) with 16 views.
 TEST(FrontalImage, Timing) {
   const RenderedScene scene = testing::RenderPoses({Pose({0.2, 0.1}, 30, 10)}, AllCameras());
   const FaceFrame face = TruthFace(scene.actors.front());
@@ -533,7 +535,7 @@ TEST(FrontalImage, Timing) {
   const double single_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   std::printf(
-      "560 × 640 px, 16 views, %zu triangles: %.1f ms (best of 5, all cores), %.1f ms on "
+      "the default window, 16 views, %zu triangles: %.1f ms (best of 5, all cores), %.1f ms on "
       "one thread (%.1f ms of CPU)\n",
       scene.mesh.faces.size(), best_ms, single_ms, cpu_ms);
   EXPECT_LT(best_ms, 2000);  // generous: sanitizer and debug builds

@@ -60,6 +60,32 @@ TEST(GazeEstimator, TheChainFindsTheFaceItsFrameAndBothIrises) {
   }
 }
 
+TEST(GazeEstimator, TheNextFrameSearchesNearTheLastOnesFaceAndPlane) {
+  // The head turned 4° since the last frame: the face search stays near the hint, the symmetry
+  // plane near the last one. Measured: 294 hypotheses against 2035, the normal 0.08° off.
+  GazeEstimator estimator = Estimator();
+  const RenderedScene last = RenderPoses({Facing(20, {3, 0, 0})}, AllCameras());
+  const FrameObservation last_frame = estimator.Observe(last.mesh, last.views).value();
+  ASSERT_EQ(last_frame.faces.size(), 1u);
+  ASSERT_TRUE(last_frame.faces[0].symmetry_plane_found);
+  const RenderedScene scene = RenderPoses({Facing(24, {3, 0, 0})}, AllCameras());
+  const FrameObservation frame =
+      estimator.Observe(scene.mesh, scene.views, FaceHintsOf(last_frame)).value();
+  ASSERT_EQ(frame.faces.size(), 1u);
+  EXPECT_TRUE(frame.hinted);
+  const FaceObservation& face = frame.faces[0];
+  ASSERT_TRUE(face.symmetry_plane_found);
+  const double normal_deg =
+      std::acos(std::clamp(face.face_frame.LeftInWorld().dot(scene.actors[0].head_left_in_world),
+                           -1.0, 1.0)) *
+      180 / std::numbers::pi;
+  std::printf("symmetry plane: %d hypotheses (the last frame's %d), normal %.2f° off\n",
+              face.symmetry_plane.hypotheses, last_frame.faces[0].symmetry_plane.hypotheses,
+              normal_deg);
+  EXPECT_LT(face.symmetry_plane.hypotheses, last_frame.faces[0].symmetry_plane.hypotheses / 3);
+  EXPECT_LT(normal_deg, 1.0);
+}
+
 TEST(GazeEstimator, NoFaceWhenEveryCameraSeesTheBackOfTheHead) {
   GazeEstimator estimator = Estimator();
   // Facing +x; cameras 5..11 stand behind the actor.

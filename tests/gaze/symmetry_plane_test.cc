@@ -83,13 +83,15 @@ const Case& CaseAt(std::size_t i) {
 
 struct Errors {
   double median = 0, max = 0;
+  double median_hypotheses = 0;
 };
 
 // Estimates every case's plane with `options` and prints the errors (yaw: about the head's up
 // axis, roll: about its forward axis), the timing and the scores.
 Errors RunCases(std::size_t case_count, const SymmetryPlaneOptions& options, const char* label,
-                const std::function<TriangleMesh(const Case&)>& mesh_of = nullptr) {
-  std::vector<double> errors;
+                const std::function<TriangleMesh(const Case&)>& mesh_of = nullptr,
+                const std::function<SymmetryPlane(const Case&)>& prior_of = nullptr) {
+  std::vector<double> errors, hypotheses;
   std::printf("%s\n", label);
   for (std::size_t i = 0; i < case_count; ++i) {
     const Case& c = CaseAt(i);
@@ -97,14 +99,18 @@ Errors RunCases(std::size_t case_count, const SymmetryPlaneOptions& options, con
     if (c.face.vertices.empty()) continue;
     const TriangleMesh mesh = mesh_of ? mesh_of(c) : c.rendered.mesh;
     const sim::PosedActor& actor = c.rendered.actors.front();
+    std::optional<SymmetryPlane> prior;
+    if (prior_of) prior = prior_of(c);
     const auto start = std::chrono::steady_clock::now();
-    const auto plane = EstimateSymmetryPlane(mesh, c.face, c.rendered.views, c.points, options);
+    const auto plane = EstimateSymmetryPlane(mesh, c.face, c.rendered.views, c.points, options,
+                                             prior ? &*prior : nullptr);
     const double ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     EXPECT_TRUE(plane.ok()) << c.name << ": " << plane.status().ToString();
     if (!plane.ok()) continue;
     const double error = PlaneAngleDeg(plane->normal_in_world, actor.head_left_in_world);
     errors.push_back(error);
+    hypotheses.push_back(plane->hypotheses);
     SymmetryPlane truth;
     truth.normal_in_world = actor.head_left_in_world;
     truth.point_in_world = actor.head_centre_in_world;
@@ -128,7 +134,10 @@ Errors RunCases(std::size_t case_count, const SymmetryPlaneOptions& options, con
   std::sort(errors.begin(), errors.end());
   out.median = errors[errors.size() / 2];
   out.max = errors.back();
-  std::printf("  plane normal error: median %.2f°, max %.2f°\n", out.median, out.max);
+  std::sort(hypotheses.begin(), hypotheses.end());
+  out.median_hypotheses = hypotheses[hypotheses.size() / 2];
+  std::printf("  plane normal error: median %.2f°, max %.2f°; hypotheses median %.0f\n", out.median,
+              out.max, out.median_hypotheses);
   return out;
 }
 
@@ -200,6 +209,61 @@ TEST(SymmetryPlane, SurvivesANoisyMesh) {
       });
   EXPECT_LE(errors.median, 2.0);
   EXPECT_LE(errors.max, 5.0);
+}
+
+// The truth plane turned about world up (through the face area's centre) and shifted: a prior
+// as a recent frame's would be.
+SymmetryPlane TurnedTruth(const Case& c, double yaw_deg, double shift_m) {
+  const sim::PosedActor& actor = c.rendered.actors.front();
+  const Eigen::Vector3d n = actor.head_left_in_world;
+  const Eigen::Vector3d on_truth =
+      c.face.centre_in_world - n.dot(c.face.centre_in_world - actor.head_centre_in_world) * n;
+  SymmetryPlane plane;
+  plane.normal_in_world =
+      Eigen::AngleAxisd(yaw_deg * std::numbers::pi / 180, Eigen::Vector3d::UnitZ()) * n;
+  plane.point_in_world = on_truth + shift_m * plane.normal_in_world;
+  return plane;
+}
+
+TEST(SymmetryPlane, APriorNearThePlaneFindsItWithAThirdOfTheHypotheses) {
+  // A tracked face: the prior 6° and 4 mm off the truth, as a frame a few steps before.
+  // Measured over the five facings: median 0.08°, max 0.21° (without: 0.09°, 0.20°), 294
+  // hypotheses against 2035, 26 ms against 89 facing 0.
+  const Errors untracked = RunCases(5, SymmetryPlaneOptions(), "no prior");
+  const Errors tracked = RunCases(5, SymmetryPlaneOptions(), "a prior 6° and 4 mm off the truth",
+                                  nullptr, [](const Case& c) { return TurnedTruth(c, 6, 0.004); });
+  EXPECT_LE(tracked.median, 2.0);
+  EXPECT_LE(tracked.max, 3.0);
+  EXPECT_LE(tracked.median_hypotheses, untracked.median_hypotheses / 3);
+}
+
+TEST(SymmetryPlane, APriorFarFromThePlaneStillFindsIt) {
+  // A stale prior 25° off (a head turned fast, or frames far apart), searched as a prior (fewer
+  // hypotheses): the pairs' planes are still drawn, and they hold the face's. Measured: median
+  // 0.09°, max 0.21°.
+  const Errors untracked = RunCases(5, SymmetryPlaneOptions(), "no prior");
+  const Errors errors = RunCases(5, SymmetryPlaneOptions(), "a prior 25° and 10 mm off the truth",
+                                 nullptr, [](const Case& c) { return TurnedTruth(c, 25, 0.01); });
+  EXPECT_LT(errors.median_hypotheses, untracked.median_hypotheses / 3);
+  EXPECT_LE(errors.median, 2.0);
+  EXPECT_LE(errors.max, 3.0);
+}
+
+TEST(SymmetryPlane, APriorAcrossTheFaceIsIgnored) {
+  // A "plane" whose normal is the face's direction is no symmetry plane of it: the search runs
+  // as without a prior.
+  const Case& c = CaseAt(0);
+  ASSERT_FALSE(c.points.empty());
+  SymmetryPlane across;
+  across.normal_in_world = c.rendered.actors.front().head_forward_in_world;
+  across.point_in_world = c.face.centre_in_world;
+  const auto without = EstimateSymmetryPlane(c.rendered.mesh, c.face, c.rendered.views, c.points,
+                                             SymmetryPlaneOptions());
+  const auto with = EstimateSymmetryPlane(c.rendered.mesh, c.face, c.rendered.views, c.points,
+                                          SymmetryPlaneOptions(), &across);
+  ASSERT_TRUE(without.ok() && with.ok());
+  EXPECT_EQ(with->normal_in_world, without->normal_in_world);
+  EXPECT_EQ(with->hypotheses, without->hypotheses);
 }
 
 TEST(SymmetryPlane, DeterministicForASeed) {
