@@ -396,7 +396,9 @@ void RegisterGazeCommand(CLI::App& app, RunFn* run) {
   cmd->add_option("--last", flags->last, "Last frame, inclusive (-1: the take's last)")
       ->capture_default_str();
   cmd->add_option("--step", flags->step,
-                  "Every N-th frame (the others are listed with confidence 0, \"not processed\")")
+                  "Every N-th frame (the others are listed with confidence 0, \"not processed\"). "
+                  "Each frame's face search starts near the last processed frame's faces, wider "
+                  "for larger steps")
       ->capture_default_str();
   cmd->add_option("--straight-ahead", flags->straight_ahead,
                   "FIRST-LAST: frames in which every actor looks straight ahead, to calibrate "
