@@ -164,13 +164,14 @@ int RunGaze(const GazeFlags& flags) {
   // take's rate: the farther back, the farther a head may have moved (a light take of every 8th
   // frame leaves 0.32 s), so the search round a hint widens beyond one 25 Hz frame's, up to
   // 25 cm (wider crops cost nearly a full search, and lost a face in the demo's every-25th take),
-  // and the symmetry plane is searched afresh when the last one is more than two frames old.
+  // and the symmetry plane is searched afresh when the last one is too old to track.
   constexpr double kHeadSpeed_m_per_s = 0.5, kMaxHintRadius_m = 0.25;
   const double gap_s = flags.step / std::max(manifest.fps, 1e-3);
   options.face_area.hint_radius_m = std::clamp(
       options.face_area.hint_radius_m + kHeadSpeed_m_per_s * (gap_s - 1.0 / 25),
       options.face_area.hint_radius_m, std::max(kMaxHintRadius_m, options.face_area.hint_radius_m));
-  options.track_symmetry_plane = gap_s <= 2.0 / 25 + 1e-9;
+  options.track_symmetry_plane =
+      gap_s <= gaze::GazeEstimatorOptions::kMaxTrackedPlaneAgeFrames / 25.0 + 1e-9;
   Result<gaze::GazeEstimator> estimator = gaze::GazeEstimator::Create(options);
   if (!estimator.ok()) return Fail(estimator.status());
 
@@ -401,8 +402,9 @@ void RegisterGazeCommand(CLI::App& app, RunFn* run) {
                   "for larger steps")
       ->capture_default_str();
   cmd->add_option("--straight-ahead", flags->straight_ahead,
-                  "FIRST-LAST: frames in which every actor looks straight ahead, to calibrate "
-                  "the eyeballs (always processed, even outside --first..--last; the "
+                  "FIRST-LAST: frames in which every actor looks straight ahead at a mark at "
+                  "eye height (a level gaze), to calibrate the eyeballs (always processed, even "
+                  "outside --first..--last; the "
                   "simulator's scenarios do so for 0.8 s). When the calibration fails the "
                   "typical eyeball stands in (gaze.json: eyeballs.ACTOR.calibrated false)")
       ->capture_default_str();

@@ -243,7 +243,8 @@ void RegisterReconstructWorkerCommand(CLI::App& reconstruct, RunFn* run) {
   worker
       ->add_option("--gaze-straight-ahead", flags->gaze.straight_ahead,
                    "FIRST-LAST: the --gaze-calibration take's frames in which every actor looks "
-                   "straight ahead (the simulator's scenarios do for 0.8 s)")
+                   "straight ahead at a mark at eye height (the simulator's scenarios do for "
+                   "0.8 s)")
       ->capture_default_str();
   worker->callback([run, flags] { *run = [flags] { return RunWorker(*flags); }; });
 }

@@ -507,9 +507,10 @@ reconstruct::JobFunction MakeGazeJobFunction(
       state->estimator.emplace(std::move(e));
     }
     // Workers share a take's frame sets: the last one this worker saw may be frames back, and
-    // a symmetry plane more than two frames old no longer seeds the face's (as ensemble gaze).
+    // a symmetry plane too old to track no longer seeds the face's (as in ensemble gaze).
     const std::int64_t trigger = job.meta.trigger_index.value();
-    if (state->hints_trigger && std::abs(trigger - *state->hints_trigger) > 2) {
+    if (state->hints_trigger && std::abs(trigger - *state->hints_trigger) >
+                                    gaze::GazeEstimatorOptions::kMaxTrackedPlaneAgeFrames) {
       for (gaze::FaceHint& hint : state->hints) hint.symmetry_normal_in_world.setZero();
     }
     ENSEMBLE_ASSIGN_OR_RETURN(const gaze::FrameObservation observed,

@@ -4,12 +4,14 @@
 // each step's time.
 //
 //   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 2] [--face-surface]
-//              [--track] [--no-head-profile] [--eyes] [--save DIR]
+//              [--track] [--no-head-profile] [--no-level-gaze] [--eyes] [--save DIR]
 //
 // Each frame's face search and symmetry plane start from the previous frame's faces (FaceHint)
 // when the previous frame was observed; --track gives every frame such hints (the frame before
 // observed, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
-// plane and the face area (GazeEstimatorOptions::use_head_profile false). --eyes prints, per
+// plane and the face area (GazeEstimatorOptions::use_head_profile false). --no-level-gaze
+// calibrates the eyeballs with the straight-ahead gaze along the face frame's x instead of level
+// (EyeballCalibrationOptions::level_gaze false). --eyes prints, per
 // measured frame and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
 // against the truth, both in the estimated face frame (mm, y to the actor's left, z up), and
 // their medians: which of the two carries an eye's error.
@@ -70,7 +72,7 @@ int Main(int argc, char** argv) {
   std::string save_dir;
   int every = 5, max_frames = 0;
   double px_per_mm = FrontalImageOptions().pixels_per_mm;
-  bool face_surface = false, track = false, head_profile = true, eyes = false;
+  bool face_surface = false, track = false, head_profile = true, level_gaze = true, eyes = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -87,16 +89,17 @@ int Main(int argc, char** argv) {
       track = true;
     } else if (a == "--no-head-profile") {
       head_profile = false;
+    } else if (a == "--no-level-gaze") {
+      level_gaze = false;
     } else if (a == "--eyes") {
       eyes = true;
-
     } else if (a == "--save" && i + 1 < argc) {
       save_dir = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
                    "[--px-per-mm S] [--face-surface] [--track] [--no-head-profile] "
-                   "[--eyes] [--save DIR]\n");
+                   "[--no-level-gaze] [--eyes] [--save DIR]\n");
       return 2;
     }
   }
@@ -113,6 +116,7 @@ int Main(int argc, char** argv) {
   options.frontal_image.pixels_per_mm = px_per_mm;
   options.face_surface = face_surface;
   options.use_head_profile = head_profile;
+  options.calibration.level_gaze = level_gaze;
   GazeEstimator estimator = GazeEstimator::Create(options).value();
 
   const int calibration_frames = static_cast<int>(0.8 * 25);

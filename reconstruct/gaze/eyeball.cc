@@ -25,11 +25,21 @@ Status EyeballCalibrationOptions::Validate() const {
 }
 
 Result<EyeballModel> CalibrateEyeball(const std::vector<EyeObservation>& straight_ahead,
-                                      const EyeballCalibrationOptions& options) {
+                                      const EyeballCalibrationOptions& options,
+                                      const std::vector<Eigen::Vector3d>& ahead_gaze_in_face) {
   ENSEMBLE_RETURN_IF_ERROR(options.Validate());
-  double diameter_sum = 0, t_sum = 0, s_sum = 0;
-  int used = 0;
-  for (const EyeObservation& observation : straight_ahead) {
+  if (!ahead_gaze_in_face.empty() && ahead_gaze_in_face.size() != straight_ahead.size()) {
+    return InvalidArgument("eyeball calibration: one ahead gaze per observation, or none");
+  }
+  struct Usable {
+    const EyeFeatures2d* features;
+    Eigen::Matrix2d px_from_yz;  // the frontal image's pixels per face-frame (y, z) metre
+    Eigen::Vector3d gaze_in_face;
+  };
+  std::vector<Usable> usable;
+  double diameter_sum = 0;
+  for (std::size_t i = 0; i < straight_ahead.size(); ++i) {
+    const EyeObservation& observation = straight_ahead[i];
     const EyeFeatures2d& f = observation.features;
     const Eigen::Vector2d corner_line = f.corner_e_px - f.corner_a_px;
     if (f.confidence < options.min_confidence || corner_line.norm() < 1 ||
@@ -40,11 +50,35 @@ Result<EyeballModel> CalibrateEyeball(const std::vector<EyeObservation>& straigh
     const auto p_b = observation.back_project(f.iris_centre_px - f.iris_radius_px * along);
     const auto p_d = observation.back_project(f.iris_centre_px + f.iris_radius_px * along);
     if (!p_b || !p_d) continue;
+    Eigen::Matrix2d px_from_yz = Eigen::Matrix2d::Identity();
+    const Eigen::Vector3d gaze_in_face =
+        ahead_gaze_in_face.empty() ? Eigen::Vector3d::UnitX() : ahead_gaze_in_face[i].normalized();
+    if (!ahead_gaze_in_face.empty()) {
+      // The frontal image's axes on the face (y, z), from back-projections an iris radius apart.
+      const double r = f.iris_radius_px;
+      const auto p_0 = observation.back_project(f.iris_centre_px);
+      const auto p_u = observation.back_project(f.iris_centre_px + Eigen::Vector2d(r, 0));
+      const auto p_v = observation.back_project(f.iris_centre_px + Eigen::Vector2d(0, r));
+      if (!p_0 || !p_u || !p_v) continue;
+      Eigen::Matrix2d yz_from_px;
+      yz_from_px << (*p_u - *p_0).tail<2>() / r, (*p_v - *p_0).tail<2>() / r;
+      if (!(std::abs(yz_from_px.determinant()) > 0)) continue;
+      px_from_yz = yz_from_px.inverse();
+    }
     diameter_sum += (*p_d - *p_b).norm();
-    const Eigen::Vector2d iris_from_a = f.iris_centre_px - f.corner_a_px;
-    t_sum += iris_from_a.dot(corner_line) / corner_line.squaredNorm();
-    s_sum += iris_from_a.dot(Across(corner_line)) / corner_line.squaredNorm();
-    ++used;
+    usable.push_back({&f, px_from_yz, gaze_in_face});
+  }
+  const int used = static_cast<int>(usable.size());
+  const double d = used > 0 ? diameter_sum / used : 0;
+  double t_sum = 0, s_sum = 0;
+  for (const Usable& u : usable) {
+    const EyeFeatures2d& f = *u.features;
+    // Where the iris would be looking along x: d·(x − gaze) from it, on the frontal image.
+    const Eigen::Vector2d ahead_px = f.iris_centre_px - d * u.px_from_yz * u.gaze_in_face.tail<2>();
+    const Eigen::Vector2d corner_line = f.corner_e_px - f.corner_a_px;
+    const Eigen::Vector2d ahead_from_a = ahead_px - f.corner_a_px;
+    t_sum += ahead_from_a.dot(corner_line) / corner_line.squaredNorm();
+    s_sum += ahead_from_a.dot(Across(corner_line)) / corner_line.squaredNorm();
   }
   if (used < options.min_frames) {
     return FailedPrecondition("eyeball calibration: " + std::to_string(used) + " of " +
@@ -53,7 +87,7 @@ Result<EyeballModel> CalibrateEyeball(const std::vector<EyeObservation>& straigh
                               std::to_string(options.min_frames) +
                               " needed; give more frames in which the actor looks ahead");
   }
-  EyeballModel model{diameter_sum / used, t_sum / used, s_sum / used, used};
+  EyeballModel model{d, t_sum / used, s_sum / used, used};
   if (model.radius_m < options.min_radius_m || model.radius_m > options.max_radius_m) {
     return FailedPrecondition("eyeball calibration: the iris diameter came out " +
                               std::to_string(1e3 * model.radius_m) + " mm, not a human eye's (" +

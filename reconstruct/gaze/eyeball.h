@@ -66,14 +66,21 @@ struct EyeballCalibrationOptions {
   int min_frames = 3;
   // A plausible human eyeball: radius (m) and iris position between the corners.
   double min_radius_m = 0.008, max_radius_m = 0.016;
+  // The straight-ahead frames' gaze is level (world z up), in the face's symmetry plane: the
+  // actor looks at a mark ahead at eye height. Else it is taken along the face frame's x, whose
+  // pitch comes from the face area's direction and was 2–10° off the head's on the simulator.
+  bool level_gaze = true;
 
   Status Validate() const;
 };
 
 // d and t from straight-ahead observations of one eye. Fails (FailedPrecondition) with fewer
 // than `min_frames` usable observations, or when the estimate is not a plausible eyeball.
+// `ahead_gaze_in_face` is the gaze on each observation (unit, face frame), when known; empty:
+// along the face frame's x.
 Result<EyeballModel> CalibrateEyeball(const std::vector<EyeObservation>& straight_ahead,
-                                      const EyeballCalibrationOptions& options = {});
+                                      const EyeballCalibrationOptions& options = {},
+                                      const std::vector<Eigen::Vector3d>& ahead_gaze_in_face = {});
 
 enum class IrisDepth { kOnSurface, kOnEyeball };
 

@@ -339,10 +339,20 @@ Result<std::array<EyeballModel, 2>> CalibrateEyeballs(
   std::array<EyeballModel, 2> models;
   for (int side = 0; side < 2; ++side) {
     std::vector<EyeObservation> eye;
+    std::vector<Eigen::Vector3d> level_gaze_in_face;
     for (const FaceObservation* o : straight_ahead) {
-      if (o != nullptr && o->eyes_found()) eye.push_back(o->eyes[side]);
+      if (o == nullptr || !o->eyes_found()) continue;
+      eye.push_back(o->eyes[side]);
+      // Level in the symmetry plane: across both the face's left and the world's up.
+      const Eigen::Vector3d forward = o->face_frame.ForwardInWorld();
+      Eigen::Vector3d level = o->face_frame.LeftInWorld().cross(Eigen::Vector3d::UnitZ());
+      if (level.dot(forward) < 0) level = -level;
+      if (!(level.norm() > 0.5)) level = forward;  // a head rolled 60°: not looking ahead
+      level_gaze_in_face.push_back(o->face_frame.world_from_face.rotation.conjugate() *
+                                   level.normalized());
     }
-    auto model = CalibrateEyeball(eye, options);
+    auto model = CalibrateEyeball(
+        eye, options, options.level_gaze ? level_gaze_in_face : std::vector<Eigen::Vector3d>{});
     if (!model.ok()) {
       return FailedPrecondition(
           std::string(side == 0 ? "left" : "right") + " eye (" + std::to_string(eye.size()) +

@@ -63,6 +63,9 @@ struct GazeEstimatorOptions {
   // or two old: a plane a second old may be far from the face's, and the seeded search, which
   // draws fewer pairs, then missed it (a frame without eyes in the demo's every-25th take).
   bool track_symmetry_plane = true;
+  // The oldest hint, in 25 Hz frames, whose plane seeds the search: callers that skip frames
+  // (ensemble gaze --step, a gaze worker that sees every n-th frame set) clear older planes.
+  static constexpr int kMaxTrackedPlaneAgeFrames = 2;
   // With EyeLocator::kDarkBlob the frontal image has no eye corners; these fixed points of the
   // face frame stand in for them (the eyeball model's t and s are then the eyeball's place in
   // the face frame): per eye, at height z = anchor_height_mm and y = ±(anchor_offset_mm ∓
@@ -181,8 +184,9 @@ class GazeEstimator {
 };
 
 // The eyeball models of one actor, [0] left and [1] right, from observations of frames in which
-// the actor looks straight ahead. Fails (FailedPrecondition, saying which eye and why) when an
-// eye has too few usable observations or an implausible model.
+// the actor looks straight ahead (with options.level_gaze: level, in the face's symmetry plane).
+// Fails (FailedPrecondition, saying which eye and why) when an eye has too few usable observations
+// or an implausible model.
 Result<std::array<EyeballModel, 2>> CalibrateEyeballs(
     const std::vector<const FaceObservation*>& straight_ahead,
     const EyeballCalibrationOptions& options = {});

@@ -90,6 +90,27 @@ TEST(Eyeball, GazeOnTheEyeballIsExactForAnOrthographicFrontalImage) {
   }
 }
 
+TEST(Eyeball, AKnownAheadGazeCalibratesTheEyeballThoughTheFaceFrameIsPitched) {
+  // The actor looks level while the face frame is pitched 8° up: in the frame, the gaze points
+  // 8° down. Calibrated with that gaze the model is exact; taken along x it is 8° off.
+  const Eigen::Vector3d ahead = GazeAt(0, -8);
+  for (int side : {0, 1}) {
+    const std::vector<EyeObservation> observations(5, Observe(side, ahead));
+    const std::vector<Eigen::Vector3d> gazes(5, ahead);
+    const EyeballModel known = CalibrateEyeball(observations, {}, gazes).value();
+    const EyeballModel along_x = CalibrateEyeball(observations).value();
+    for (const Eigen::Vector3d& truth : {ahead, GazeAt(25, 10), GazeAt(-15, -20)}) {
+      const EyeGaze gaze = EstimateEyeGaze(known, Observe(side, truth));
+      ASSERT_GT(gaze.confidence, 0);
+      EXPECT_LT(AngleDeg(gaze.gaze_in_face, truth), 0.01) << side;
+      EXPECT_LT((gaze.eyeball_centre_in_face - EyeballCentre(side)).norm(), 1e-6);
+      EXPECT_GT(AngleDeg(EstimateEyeGaze(along_x, Observe(side, truth)).gaze_in_face, truth), 6);
+    }
+  }
+  const std::vector<EyeObservation> five(5, Observe(0, ahead));
+  EXPECT_EQ(CalibrateEyeball(five, {}, {ahead}).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(Eyeball, TheIrisOnTheSurfaceFlattensTheAngleAsThePaperModelDoes) {
   const EyeballModel model = Calibrated(1);
   for (double yaw : {10.0, 20.0, 40.0}) {
