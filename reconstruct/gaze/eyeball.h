@@ -66,9 +66,10 @@ struct EyeballCalibrationOptions {
   int min_frames = 3;
   // A plausible human eyeball: radius (m) and iris position between the corners.
   double min_radius_m = 0.008, max_radius_m = 0.016;
-  // The straight-ahead frames' gaze is level (world z up), in the face's symmetry plane: the
-  // actor looks at a mark ahead at eye height. Else it is taken along the face frame's x, whose
-  // pitch comes from the face area's direction and was 2–10° off the head's on the simulator.
+  // CalibrateEyeballs: the straight-ahead frames' gaze is level (world z up), in the face's
+  // symmetry plane: the actor looks at a mark ahead at eye height. Else it is taken along the
+  // face frame's x, whose pitch comes from the face area's direction and was 2–10° off the
+  // head's on the simulator. (CalibrateEyeball takes the gazes themselves.)
   bool level_gaze = true;
 
   Status Validate() const;
