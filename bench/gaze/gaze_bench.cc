@@ -12,7 +12,7 @@
 // plane and the face area (GazeEstimatorOptions::use_head_profile false). --no-level-gaze
 // calibrates the eyeballs with the straight-ahead gaze along the face frame's x instead of level
 // (EyeballCalibrationOptions::level_gaze false). --eyes prints, per
-// measured frame and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
+// frame (numbered) and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
 // against the truth, both in the estimated face frame (mm, y to the actor's left, z up), and
 // their medians: which of the two carries an eye's error.
 //
@@ -123,8 +123,12 @@ int Main(int argc, char** argv) {
   const int last =
       max_frames > 0 ? std::min(max_frames, scenario->frame_count) : scenario->frame_count;
   // Per actor: straight-ahead observations, then measured frames with their truth.
-  using Observed = std::vector<std::pair<FaceObservation, sim::PosedActor>>;
-  std::array<Observed, 2> ahead, measured;
+  struct ObservedFace {
+    FaceObservation face;
+    sim::PosedActor actor;
+    int frame = 0;
+  };
+  std::array<std::vector<ObservedFace>, 2> ahead, measured;
   std::vector<GazeStepTimes> times;
   std::vector<double> faces_per_frame;
   std::vector<FaceHint> hints;
@@ -164,7 +168,7 @@ int Main(int argc, char** argv) {
       }
       if (best == nullptr) {
         std::printf("frame %3d actor %zu: no face area\n", frame, a);
-        if (frame >= calibration_frames) measured[a].push_back({FaceObservation{}, actor});
+        if (frame >= calibration_frames) measured[a].push_back({FaceObservation{}, actor, frame});
         continue;
       }
       // The face frame against the truth: the symmetry normal's angle, and where the truth
@@ -192,9 +196,9 @@ int Main(int argc, char** argv) {
                     bgr);
       }
       if (frame < calibration_frames) {
-        ahead[a].push_back({*best, actor});
+        ahead[a].push_back({*best, actor, frame});
       } else {
-        measured[a].push_back({*best, actor});
+        measured[a].push_back({*best, actor, frame});
       }
     }
   }
@@ -203,7 +207,7 @@ int Main(int argc, char** argv) {
   for (int a = 0; a < 2; ++a) {
     // The anchors follow the face's texture from the actor's first straight-ahead face.
     const FaceObservation* reference = nullptr;
-    for (const auto& [o, actor] : ahead[a]) {
+    for (const auto& [o, actor, frame] : ahead[a]) {
       if (reference == nullptr && o.eyes_found()) reference = &o;
     }
     int registered = 0, tried = 0;
@@ -216,12 +220,12 @@ int Main(int argc, char** argv) {
         if (s.ok()) ++registered;
         if (!s.ok()) std::printf("  %s\n", s.message().c_str());
       };
-      for (auto& [o, actor] : ahead[a]) move(&o);
-      for (auto& [o, actor] : measured[a]) move(&o);
+      for (ObservedFace& f : ahead[a]) move(&f.face);
+      for (ObservedFace& f : measured[a]) move(&f.face);
       std::printf("actor %d: anchors registered on %d of %d faces\n", a, registered, tried);
     }
     std::vector<const FaceObservation*> pointers;
-    for (const auto& [o, actor] : ahead[a]) pointers.push_back(&o);
+    for (const ObservedFace& f : ahead[a]) pointers.push_back(&f.face);
     auto models = CalibrateEyeballs(pointers, options.calibration);
     std::array<EyeballModel, 2> eyeballs = {options.typical_eyeball, options.typical_eyeball};
     if (models.ok()) {
@@ -237,8 +241,8 @@ int Main(int argc, char** argv) {
     }
     // The straight-ahead frames too, with --eyes: what the calibration saw.
     Measured measured_eyes, ahead_eyes;
-    auto measure = [&](const FaceObservation& o, const sim::PosedActor& actor, Measured& m,
-                       const char* tag) {
+    auto measure = [&](const FaceObservation& o, const sim::PosedActor& actor, int frame,
+                       Measured& m, const char* tag) {
       ++m.frames;
       const Gaze gaze = GazeFromObservation(o, eyeballs, options.iris_depth);
       if (!(gaze.confidence > 0)) return;
@@ -264,9 +268,10 @@ int Main(int argc, char** argv) {
         m.centre_dz_mm[e].push_back(d_centre.z());
         if (eyes) {
           std::printf(
-              "  %sactor %d eye %d: %.1f° | iris y %+.1f z %+.1f mm (truth y %.1f z %.1f) | "
+              "  %sframe %3d actor %d eye %d: %.1f° | iris y %+.1f z %+.1f mm (truth y %.1f z "
+              "%.1f) | "
               "centre y %+.1f z %+.1f mm | truth gaze yaw %.0f° pitch %.0f°\n",
-              tag, a, e, m.angle_deg[e].back(), d_iris.y(), d_iris.z(), 1e3 * iris.y(),
+              tag, frame, a, e, m.angle_deg[e].back(), d_iris.y(), d_iris.z(), 1e3 * iris.y(),
               1e3 * iris.z(), d_centre.y(), d_centre.z(), YawPitch(t, actor).x() * kDeg,
               YawPitch(t, actor).y() * kDeg);
         }
@@ -277,9 +282,9 @@ int Main(int argc, char** argv) {
           std::acos(std::clamp(gaze.mean_gaze_in_world.dot(truth_mean), -1.0, 1.0)) * kDeg);
     };
     if (eyes) {
-      for (const auto& [o, actor] : ahead[a]) measure(o, actor, ahead_eyes, "ahead ");
+      for (const auto& [o, actor, frame] : ahead[a]) measure(o, actor, frame, ahead_eyes, "ahead ");
     }
-    for (const auto& [o, actor] : measured[a]) measure(o, actor, measured_eyes, "");
+    for (const auto& [o, actor, frame] : measured[a]) measure(o, actor, frame, measured_eyes, "");
     const Measured& m = measured_eyes;
     std::printf("actor %d: gaze on %d of %d measured frames\n", a, m.found, m.frames);
     const char* names[2] = {"left ", "right"};
