@@ -11,10 +11,10 @@
 // observed, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
 // plane and the face area (GazeEstimatorOptions::use_head_profile false). --no-level-gaze
 // calibrates the eyeballs with the straight-ahead gaze along the face frame's x instead of level
-// (EyeballCalibrationOptions::level_gaze false). --eyes prints, per
-// frame (numbered) and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
-// against the truth, both in the estimated face frame (mm, y to the actor's left, z up), and
-// their medians: which of the two carries an eye's error.
+// (EyeballCalibrationOptions::level_gaze false). --eyes prints, per frame (numbered) and eye,
+// where the estimate puts the iris centre p_c and the eyeball centre p_o against the truth,
+// both in the estimated face frame (mm, y to the actor's left, z up), and their medians: which
+// of the two carries an eye's error.
 //
 // The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
 // the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
@@ -207,8 +207,8 @@ int Main(int argc, char** argv) {
   for (int a = 0; a < 2; ++a) {
     // The anchors follow the face's texture from the actor's first straight-ahead face.
     const FaceObservation* reference = nullptr;
-    for (const auto& [o, actor, frame] : ahead[a]) {
-      if (reference == nullptr && o.eyes_found()) reference = &o;
+    for (const ObservedFace& f : ahead[a]) {
+      if (reference == nullptr && f.face.eyes_found()) reference = &f.face;
     }
     int registered = 0, tried = 0;
     if (register_anchors && reference != nullptr) {
