@@ -296,6 +296,7 @@ int RunGaze(const GazeFlags& flags) {
     eyeballs_json[actor] = {{"calibrated", e.calibrated},
                             {"straight_ahead_faces", e.observations},
                             {"message", e.message},
+                            {"iris_fit", e.iris_fit},
                             {"eyes", {EyeballJson(e.models[0]), EyeballJson(e.models[1])}}};
   }
   std::vector<double> face_area, feature_points, symmetry_plane, frontal_image, eye_features, total;

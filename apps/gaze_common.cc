@@ -313,6 +313,10 @@ GazeActorCalibration CalibrateGazeActors(
   for (const std::string& actor : actors.actors) {
     ActorEyeballs& e = out.eyeballs[actor];
     e.observations = static_cast<int>(straight[actor].size());
+    for (const gaze::FaceObservation* o : straight[actor]) {
+      if (!o->iris_fit.empty()) e.iris_fit = o->iris_fit;
+      if (o->eyes_found()) break;
+    }
     Result<std::array<gaze::EyeballModel, 2>> models =
         gaze::CalibrateEyeballs(straight[actor], options.calibration);
     if (models.ok()) {
@@ -320,9 +324,10 @@ GazeActorCalibration CalibrateGazeActors(
       e.calibrated = true;
       std::fprintf(stderr,
                    "gaze: actor %s eyeballs from %d straight-ahead faces: left d %.1f mm t "
-                   "%.3f s %.3f, right d %.1f mm t %.3f s %.3f\n",
+                   "%.3f s %.3f, right d %.1f mm t %.3f s %.3f; irises: %s\n",
                    actor.c_str(), e.observations, 1e3 * e.models[0].radius_m, e.models[0].t,
-                   e.models[0].s, 1e3 * e.models[1].radius_m, e.models[1].t, e.models[1].s);
+                   e.models[0].s, 1e3 * e.models[1].radius_m, e.models[1].t, e.models[1].s,
+                   e.iris_fit.c_str());
     } else {
       e.models = out.typical;
       e.message = models.status().message();

@@ -108,6 +108,7 @@ struct ActorEyeballs {
   bool calibrated = false;
   int observations = 0;
   std::string message;
+  std::string iris_fit;  // how the reference's irises were found (FaceObservation::iris_fit)
 };
 
 // Steps 1–3 of `ensemble gaze`: the straight-ahead frames observed, each actor's reference face

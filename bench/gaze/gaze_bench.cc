@@ -4,14 +4,15 @@
 // each step's time.
 //
 //   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 2] [--face-surface]
-//              [--track] [--no-head-profile] [--no-level-gaze] [--eyes] [--save DIR]
+//              [--track] [--no-head-profile] [--no-level-gaze] [--blob-iris] [--eyes] [--save DIR]
 //
 // Each frame's face search and symmetry plane start from the previous frame's faces (FaceHint)
 // when the previous frame was observed; --track gives every frame such hints (the frame before
 // observed, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
 // plane and the face area (GazeEstimatorOptions::use_head_profile false). --no-level-gaze
 // calibrates the eyeballs with the straight-ahead gaze along the face frame's x instead of level
-// (EyeballCalibrationOptions::level_gaze false). --eyes prints, per frame (numbered) and eye,
+// (EyeballCalibrationOptions::level_gaze false). --blob-iris keeps the dark blob's iris centre
+// (EyeAnchorOptions::clipped_iris false). --eyes prints, per frame (numbered) and eye,
 // where the estimate puts the iris centre p_c and the eyeball centre p_o against the truth,
 // both in the estimated face frame (mm, y to the actor's left, z up), and their medians: which
 // of the two carries an eye's error.
@@ -73,6 +74,7 @@ int Main(int argc, char** argv) {
   int every = 5, max_frames = 0;
   double px_per_mm = FrontalImageOptions().pixels_per_mm;
   bool face_surface = false, track = false, head_profile = true, level_gaze = true, eyes = false;
+  EyeAnchorOptions anchor_options;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--scenario" && i + 1 < argc) {
@@ -91,6 +93,8 @@ int Main(int argc, char** argv) {
       head_profile = false;
     } else if (a == "--no-level-gaze") {
       level_gaze = false;
+    } else if (a == "--blob-iris") {
+      anchor_options.clipped_iris = false;
     } else if (a == "--eyes") {
       eyes = true;
     } else if (a == "--save" && i + 1 < argc) {
@@ -99,7 +103,7 @@ int Main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
                    "[--px-per-mm S] [--face-surface] [--track] [--no-head-profile] "
-                   "[--no-level-gaze] [--eyes] [--save DIR]\n");
+                   "[--no-level-gaze] [--blob-iris] [--eyes] [--save DIR]\n");
       return 2;
     }
   }
@@ -216,13 +220,14 @@ int Main(int argc, char** argv) {
       auto move = [&](FaceObservation* o) {
         if (!o->frontal) return;
         ++tried;
-        const Status s = RegisterEyeAnchors(ref, o);
+        const Status s = RegisterEyeAnchors(ref, o, anchor_options);
         if (s.ok()) ++registered;
         if (!s.ok()) std::printf("  %s\n", s.message().c_str());
       };
       for (ObservedFace& f : ahead[a]) move(&f.face);
       for (ObservedFace& f : measured[a]) move(&f.face);
-      std::printf("actor %d: anchors registered on %d of %d faces\n", a, registered, tried);
+      std::printf("actor %d: anchors registered on %d of %d faces; irises: %s\n", a, registered,
+                  tried, reference->iris_fit.c_str());
     }
     std::vector<const FaceObservation*> pointers;
     for (const ObservedFace& f : ahead[a]) pointers.push_back(&f.face);

@@ -1,5 +1,6 @@
 #include "reconstruct/gaze/gaze_estimator.h"
 
+#include "reconstruct/gaze/clipped_iris.h"
 #include "reconstruct/gaze/dark_blob.h"
 
 #include <opencv2/imgproc.hpp>
@@ -307,10 +308,32 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
                               std::to_string(min_correlation));
   }
   const Eigen::Vector2d shift(warp.at<float>(0, 2) / scale, warp.at<float>(1, 2) / scale);
+  const double iris_radius_px = options.iris_radius_mm * px_per_mm;
+  // The reference's colours, for irises the skin partly hides (clipped_iris.h).
+  std::optional<EyeColours> colours;
+  observation->iris_fit = "dark blob";
+  if (options.clipped_iris) {
+    cv::Mat skin(ref.image.size(), CV_8UC1, cv::Scalar(0));
+    skin(band).setTo(255, ref.state(band) != static_cast<int>(FrontalPixelState::kEmpty));
+    for (const EyeObservation& eye : reference.eyes) {
+      const Eigen::Vector2d& c = eye.features.iris_centre_px;
+      cv::circle(skin, cv::Point(static_cast<int>(c.x()), static_cast<int>(c.y())),
+                 static_cast<int>(eye_mask_radius_mm * px_per_mm), cv::Scalar(0), -1);
+    }
+    Result<EyeColours> learned = LearnEyeColours(
+        ref.image, skin,
+        {reference.eyes[0].features.iris_centre_px, reference.eyes[1].features.iris_centre_px},
+        iris_radius_px, px_per_mm, options.eye_colours);
+    if (learned.ok()) {
+      colours = std::move(*learned);
+    } else {
+      observation->iris_fit += " (" + learned.status().message() + ")";
+    }
+  }
   cv::Mat frame_grey;
   cv::cvtColor(img.image, frame_grey, cv::COLOR_RGB2GRAY);
   const BackProjection back_project = BackProjectionOf(observation->frontal);
-  int irises = 0;
+  int irises = 0, clipped_fits = 0;
   for (int side = 0; side < 2; ++side) {
     EyeFeatures2d& f = observation->eyes[side].features;
     const EyeFeatures2d& r = reference.eyes[side].features;
@@ -322,11 +345,22 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
                                    options.iris_search_mm * px_per_mm, f.iris_radius_px);
     if (blob && blob->contrast >= options.min_iris_contrast) {
       f.iris_centre_px = blob->centre_px;
+      if (colours) {
+        const auto fitted =
+            FitClippedIris(img.image, *colours, blob->centre_px,
+                           options.clipped_iris_search_mm * px_per_mm, iris_radius_px);
+        if (fitted) f.iris_centre_px = *fitted;
+        clipped_fits += fitted.has_value();
+      }
       f.confidence = std::min(1.0, blob->contrast / (2 * options.min_iris_contrast));
       ++irises;
     }
     observation->eyes[side].back_project = back_project;
   }
+  if (colours)
+    observation->iris_fit = clipped_fits == 2 ? "clipped disc"
+                                              : "clipped disc on " + std::to_string(clipped_fits) +
+                                                    " of 2 eyes, else dark blob";
   observation->anchor_shift_px = shift;
   observation->anchor_correlation = correlation;
   observation->failure = irises == 2 ? "" : "eyes: no iris near the reference's after registration";

@@ -22,6 +22,7 @@
 
 #include "core/mesh.h"
 #include "core/status.h"
+#include "reconstruct/gaze/clipped_iris.h"
 #include "reconstruct/gaze/eye_features.h"
 #include "reconstruct/gaze/eyeball.h"
 #include "reconstruct/gaze/face_area.h"
@@ -107,6 +108,8 @@ struct FaceObservation {
   std::array<EyeObservation, 2> eyes;
   Eigen::Vector2d anchor_shift_px = Eigen::Vector2d::Zero();  // RegisterEyeAnchors' shift
   double anchor_correlation = 0;  // RegisterEyeAnchors' ECC correlation; 0: not registered
+  // How RegisterEyeAnchors found the irises: "clipped disc", or "dark blob" with the reason.
+  std::string iris_fit;
   std::string failure;  // empty when both eyes were found; else the step that failed and why
 
   bool eyes_found() const { return failure.empty(); }
@@ -144,6 +147,12 @@ struct EyeAnchorOptions {
   double iris_radius_mm = 5.75;
   double iris_search_mm = 6;
   double min_iris_contrast = 20;
+  // Then the blob's centre is refined, within clipped_iris_search_mm, to the disc that best
+  // explains the colours with the skin hiding part of it (clipped_iris.h), the colours learned
+  // on the reference; for an actor whose limbus is the skin's colour the blob's centre stands.
+  bool clipped_iris = true;
+  double clipped_iris_search_mm = 3;
+  EyeColourOptions eye_colours;
 };
 
 // The eyes of `observation` followed from `reference` (an observation of the same actor with

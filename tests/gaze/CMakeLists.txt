@@ -1,5 +1,6 @@
 # One line per suite (reconstruct/gaze).
 ensemble_test(belief_propagation_test SOURCES belief_propagation_test.cc LIBS ensemble_gaze)
+ensemble_test(clipped_iris_test SOURCES clipped_iris_test.cc LIBS ensemble_gaze opencv_imgproc)
 ensemble_test(eye_centre_test SOURCES eye_centre_test.cc LIBS ensemble_gaze opencv_imgproc)
 ensemble_test(face_area_test SOURCES face_area_test.cc LIBS ensemble_gaze ensemble_simulators LABELS slow SERIAL)
 ensemble_test(frontal_image_test SOURCES frontal_image_test.cc LIBS ensemble_gaze ensemble_simulators LABELS slow SERIAL)
