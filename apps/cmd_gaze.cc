@@ -384,7 +384,8 @@ void RegisterGazeCommand(CLI::App& app, RunFn* run) {
       "eyeballs calibrated from the --straight-ahead frames. Writes OUT/gaze.json in the schema "
       "of the simulator's truth.json (frames[f].actors[]: actor, confidence (0: no gaze), "
       "eye_centres and gaze (left, right; world frame), mean_gaze, eyes_midpoint, face_centre, "
-      "failure) for every frame of the take, plus eyeballs, options and timing_ms; `ensemble "
+      "failure) for every frame of the take, plus eyeballs (per actor: the models and iris_fit, "
+      "how its irises were found), options and timing_ms; `ensemble "
       "edit` reads it as a take's gaze. Slow: seconds per frame");
   cmd->add_option("--take", flags->take_dir, "The take (views and calibration.yaml)")->required();
   cmd->add_option("--recon", flags->recon_dir,

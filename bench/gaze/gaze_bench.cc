@@ -208,6 +208,7 @@ int Main(int argc, char** argv) {
   }
 
   const bool register_anchors = std::getenv("GAZE_BENCH_NO_REGISTRATION") == nullptr;
+  std::vector<double> anchor_ms;  // per face: the registration, the colours and the iris fits
   for (int a = 0; a < 2; ++a) {
     // The anchors follow the face's texture from the actor's first straight-ahead face.
     const FaceObservation* reference = nullptr;
@@ -220,7 +221,11 @@ int Main(int argc, char** argv) {
       auto move = [&](FaceObservation* o) {
         if (!o->frontal) return;
         ++tried;
+        const auto start = std::chrono::steady_clock::now();
         const Status s = RegisterEyeAnchors(ref, o, anchor_options);
+        anchor_ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count());
         if (s.ok()) ++registered;
         if (!s.ok()) std::printf("  %s\n", s.message().c_str());
       };
@@ -331,6 +336,10 @@ int Main(int argc, char** argv) {
   std::printf("per face (ms, median over %zu frames):", times.size());
   for (int s = 0; s < 7; ++s) std::printf(" %s %.0f;", step_names[s], Percentile(steps[s], 0.5));
   std::printf("\n");
+  if (!anchor_ms.empty()) {
+    std::printf("eye anchors per face (RegisterEyeAnchors, after the steps): %.1f ms median\n",
+                Percentile(anchor_ms, 0.5));
+  }
   return 0;
 }
 

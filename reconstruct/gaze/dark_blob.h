@@ -5,7 +5,8 @@
 // blur: the limbus has no edge left to follow. What survives is a dark disc, and the
 // scale-normalized Laplacian of Gaussian at σ = r/√2 peaks at the centre of a dark disc of
 // radius r whatever the blur (Lindeberg's blob detector). The peak is taken to sub-pixel
-// precision by a quadratic through its 3 × 3 neighbourhood.
+// precision by a quadratic through its 3 × 3 neighbourhood. Where the skin hides part of the
+// iris, the blob is the centre of what shows; clipped_iris.h refines it.
 #pragma once
 
 #include <optional>

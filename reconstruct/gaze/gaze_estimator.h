@@ -160,8 +160,10 @@ struct EyeAnchorOptions {
 // translation that registers the frontal images over the skin around the eyes (phase
 // correlation refined by ECC) moves the reference's anchors, and each iris is looked for near
 // the reference's, moved likewise. The face frame's origin and pitch wander by millimetres
-// between frames; the skin around the eyes does not move against the eyeballs. On success the
-// observation's eyes, anchor_shift_px and anchor_correlation are set (failure cleared when both
+// between frames; the skin around the eyes does not move against the eyeballs. Each iris's
+// blob is then refined as a disc the skin partly hides (options.clipped_iris, clipped_iris.h),
+// on colours learned from the reference. On success the observation's eyes, anchor_shift_px,
+// anchor_correlation and iris_fit are set (failure cleared when both
 // irises are found); an error (the images do not register) leaves them as they were.
 Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
                           const EyeAnchorOptions& options = {});

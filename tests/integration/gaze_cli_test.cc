@@ -20,7 +20,9 @@ namespace ensemble {
 namespace {
 
 namespace fs = std::filesystem;
+using ::testing::AnyOf;
 using ::testing::HasSubstr;
+using ::testing::StartsWith;
 
 using testing::CliRun;
 using testing::Ensemble;
@@ -87,6 +89,11 @@ TEST_F(GazeCli, WritesEveryActorsGazeForEveryFrame) {
     EXPECT_TRUE(e.at("calibrated").is_boolean());
     ASSERT_EQ(e.at("eyes").size(), 2u);
     EXPECT_GT(e.at("eyes")[0].at("radius_m").get<double>(), 0);
+    // How the irises were found: as discs the skin partly hides, or dark blobs and why.
+    const std::string iris_fit = e.at("iris_fit").get<std::string>();
+    if (!iris_fit.empty()) {
+      EXPECT_THAT(iris_fit, AnyOf(StartsWith("clipped disc"), StartsWith("dark blob (")));
+    }
     // Three straight-ahead frames rarely give 3 usable observations per eye: then the typical
     // eyeball stands in, with a warning.
     if (!e.at("calibrated").get<bool>()) {
