@@ -311,8 +311,9 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
   const double iris_radius_px = options.iris_radius_mm * px_per_mm;
   // The reference's colours, for irises the skin partly hides (clipped_iris.h).
   std::optional<EyeColours> colours;
-  observation->iris_fit = "dark blob";
+  observation->iris_fit = "dark blob (clipped_iris off)";
   if (options.clipped_iris) {
+    observation->iris_fit = "dark blob";
     cv::Mat skin(ref.image.size(), CV_8UC1, cv::Scalar(0));
     skin(band).setTo(255, ref.state(band) != static_cast<int>(FrontalPixelState::kEmpty));
     for (const EyeObservation& eye : reference.eyes) {
@@ -357,10 +358,11 @@ Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* obs
     }
     observation->eyes[side].back_project = back_project;
   }
-  if (colours)
-    observation->iris_fit = clipped_fits == 2 ? "clipped disc"
+  if (colours) {
+    observation->iris_fit = clipped_fits == 2 ? std::string("clipped disc")
                                               : "clipped disc on " + std::to_string(clipped_fits) +
                                                     " of 2 eyes, else dark blob";
+  }
   observation->anchor_shift_px = shift;
   observation->anchor_correlation = correlation;
   observation->failure = irises == 2 ? "" : "eyes: no iris near the reference's after registration";
