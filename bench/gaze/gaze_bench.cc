@@ -4,18 +4,19 @@
 // each step's time.
 //
 //   gaze_bench [--scenario handshake] [--every 5] [--frames N] [--px-per-mm 2] [--face-surface]
-//              [--track] [--no-head-profile] [--no-level-gaze] [--blob-iris] [--eyes] [--save DIR]
+//              [--track] [--no-head-profile] [--no-level-gaze] [--clipped-iris] [--eyes]
+//              [--save DIR]
 //
 // Each frame's face search and symmetry plane start from the previous frame's faces (FaceHint)
 // when the previous frame was observed; --track gives every frame such hints (the frame before
 // observed, untimed), as on a live take. --no-head-profile keeps the face frame of the symmetry
 // plane and the face area (GazeEstimatorOptions::use_head_profile false). --no-level-gaze
 // calibrates the eyeballs with the straight-ahead gaze along the face frame's x instead of level
-// (EyeballCalibrationOptions::level_gaze false). --blob-iris keeps the dark blob's iris centre
-// (EyeAnchorOptions::clipped_iris false). --eyes prints, per frame (numbered) and eye,
-// where the estimate puts the iris centre p_c and the eyeball centre p_o against the truth,
-// both in the estimated face frame (mm, y to the actor's left, z up), and their medians: which
-// of the two carries an eye's error.
+// (EyeballCalibrationOptions::level_gaze false). --clipped-iris refines the dark blob's iris centre
+// as a disc the skin partly hides (EyeAnchorOptions::clipped_iris). --eyes prints, per frame
+// (numbered) and eye, where the estimate puts the iris centre p_c and the eyeball centre p_o
+// against the truth, both in the estimated face frame (mm, y to the actor's left, z up), and their
+// medians: which of the two carries an eye's error.
 //
 // The ablation of the paper's Table 3: without --face-surface the frontal image is rendered from
 // the mesh (no symmetry prior), with it from the face surface of 3.1.5; --px-per-mm sets the
@@ -93,8 +94,8 @@ int Main(int argc, char** argv) {
       head_profile = false;
     } else if (a == "--no-level-gaze") {
       level_gaze = false;
-    } else if (a == "--blob-iris") {
-      anchor_options.clipped_iris = false;
+    } else if (a == "--clipped-iris") {
+      anchor_options.clipped_iris = true;
     } else if (a == "--eyes") {
       eyes = true;
     } else if (a == "--save" && i + 1 < argc) {
@@ -103,7 +104,7 @@ int Main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: gaze_bench [--scenario NAME] [--every N] [--frames N] "
                    "[--px-per-mm S] [--face-surface] [--track] [--no-head-profile] "
-                   "[--no-level-gaze] [--blob-iris] [--eyes] [--save DIR]\n");
+                   "[--no-level-gaze] [--clipped-iris] [--eyes] [--save DIR]\n");
       return 2;
     }
   }

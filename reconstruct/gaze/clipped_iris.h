@@ -14,13 +14,17 @@
 // at every centre is one convolution of the difference with the disc, and the centre is its
 // minimum, to sub-pixel precision by a quadratic through its 3 × 3 neighbourhood; where the
 // skin lets the disc slide (a flat minimum), the mean of the equally good centres, which on
-// the tests' eyes halved the worst error (1.6 → 0.5 px at 2 px/mm).
+// the tests' eyes cut the worst error to a third (1.6 → 0.5 px at 2 px/mm).
 //
 // It needs the limbus to stand out from the skin. Blurred (the studio's views see 0.35 px/mm),
 // the limbus is a blend of iris and sclera, and a brown iris's blend is the colour of skin: the
 // simulator's actor A (iris albedo 0.25/0.15/0.07) has it 2.8 σ from the skin class, so the
 // disc slides by the blur's width under the skin. LearnEyeColours refuses such an actor and
 // the dark blob stands (RegisterEyeAnchors). Actor B's blue iris has it 6 σ away.
+//
+// Not yet the default (EyeAnchorOptions::clipped_iris): over the handshake it brings B's left
+// eye's p90 from 12.2° to 6.7°, but on B's separately captured demo take it pulls the right
+// eye's disc down (pitch about 9° low) for a reason still to be found (docs/decisions.md).
 #pragma once
 
 #include <array>

@@ -147,10 +147,13 @@ struct EyeAnchorOptions {
   double iris_radius_mm = 5.75;
   double iris_search_mm = 6;
   double min_iris_contrast = 20;
-  // Then the blob's centre is refined, within clipped_iris_search_mm, to the disc that best
-  // explains the colours with the skin hiding part of it (clipped_iris.h), the colours learned
-  // on the reference; for an actor whose limbus is the skin's colour the blob's centre stands.
-  bool clipped_iris = true;
+  // With clipped_iris the blob's centre is refined, within clipped_iris_search_mm, to the disc
+  // that best explains the colours with the skin hiding part of it (clipped_iris.h), the colours
+  // learned on the reference; for an actor whose limbus is the skin's colour the blob's centre
+  // stands. Off by default: over the handshake it brings B's left eye from 4.6° / 12.2° to
+  // 4.1° / 6.7° (median / p90), but on B's separately captured take in `ensemble demo` B's mean
+  // gaze goes from 1.9° / 4.0° to 6.0° / 7.7° (the right eye's disc slides about 9° down).
+  bool clipped_iris = false;
   double clipped_iris_search_mm = 3;
   EyeColourOptions eye_colours;
 };
@@ -160,11 +163,11 @@ struct EyeAnchorOptions {
 // translation that registers the frontal images over the skin around the eyes (phase
 // correlation refined by ECC) moves the reference's anchors, and each iris is looked for near
 // the reference's, moved likewise. The face frame's origin and pitch wander by millimetres
-// between frames; the skin around the eyes does not move against the eyeballs. Each iris's
-// blob is then refined as a disc the skin partly hides (options.clipped_iris, clipped_iris.h),
-// on colours learned from the reference. On success the observation's eyes, anchor_shift_px,
-// anchor_correlation and iris_fit are set (failure cleared when both
-// irises are found); an error (the images do not register) leaves them as they were.
+// between frames; the skin around the eyes does not move against the eyeballs. With
+// options.clipped_iris each iris's blob is then refined as a disc the skin partly hides
+// (clipped_iris.h), on colours learned from the reference. On success the observation's eyes,
+// anchor_shift_px, anchor_correlation and iris_fit are set (failure cleared when both irises are
+// found); an error (the images do not register) leaves them as they were.
 Status RegisterEyeAnchors(const FaceObservation& reference, FaceObservation* observation,
                           const EyeAnchorOptions& options = {});
 
