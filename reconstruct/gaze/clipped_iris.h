@@ -23,8 +23,9 @@
 // the dark blob stands (RegisterEyeAnchors). Actor B's blue iris has it 6 σ away.
 //
 // Not yet the default (EyeAnchorOptions::clipped_iris): over the handshake it brings B's left
-// eye's p90 from 12.2° to 6.7°, but on B's separately captured demo take it pulls the right
-// eye's disc down (pitch about 9° low) for a reason still to be found (docs/decisions.md).
+// eye's p90 from 12.2° to 6.7°, but on B's separately captured demo take the sclera class
+// learned on the reference is four times as broad, bright skin passes for sclera, and the right
+// eye's disc goes 1.5 mm astray (docs/decisions.md).
 #pragma once
 
 #include <array>
