@@ -5,7 +5,6 @@
 #include "reconstruct/gaze/clipped_iris.h"
 
 #include <cmath>
-#include <random>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -42,11 +41,12 @@ bool InOpening(const Eigen::Vector2d& p) {
   return (d.x() / a) * (d.x() / a) + (d.y() / b) * (d.y() / b) < 1;
 }
 
-// RGB, 4 × 4 samples per pixel, then blurred and with noise of 2 grey levels.
-cv::Mat Draw(const Look& look, const Eigen::Vector2d& iris_px, std::mt19937& rng) {
+// RGB, 4 × 4 samples per pixel, then blurred and with noise of 2 grey levels; the texture and
+// the noise come from `rng`, so each test draws the same eyes however the tests are run.
+cv::Mat Draw(const Look& look, const Eigen::Vector2d& iris_px, cv::RNG& rng) {
   const cv::Size size(120, 100);
   cv::Mat coarse(size.height / 6 + 2, size.width / 6 + 2, CV_32F), texture;
-  cv::randu(coarse, -1.0, 1.0);
+  rng.fill(coarse, cv::RNG::UNIFORM, -1.0, 1.0);
   cv::resize(coarse, texture, size, 0, 0, cv::INTER_CUBIC);
   cv::Mat image(size, CV_32FC3);
   constexpr int kSub = 4;
@@ -74,8 +74,7 @@ cv::Mat Draw(const Look& look, const Eigen::Vector2d& iris_px, std::mt19937& rng
   }
   cv::GaussianBlur(image, image, cv::Size(), kBlurPx);
   cv::Mat noise(size, CV_32FC3);
-  cv::randn(noise, 0, 2);
-  (void)rng;
+  rng.fill(noise, cv::RNG::NORMAL, 0.0, 2.0);
   cv::Mat out;
   cv::Mat(image + noise).convertTo(out, CV_8UC3);
   return out;
@@ -89,14 +88,14 @@ cv::Mat SkinMask(cv::Size size) {
   return mask;
 }
 
-Result<EyeColours> Learn(const Look& look, std::mt19937& rng) {
+Result<EyeColours> Learn(const Look& look, cv::RNG& rng) {
   const cv::Mat reference = Draw(look, kAhead, rng);
   return LearnEyeColours(reference, SkinMask(reference.size()), {kAhead, kAhead}, kIrisRadiusPx,
                          kPxPerMm);
 }
 
 TEST(ClippedIris, FindsTheIrisTheSkinHalfHides) {
-  std::mt19937 rng(7);
+  cv::RNG rng(7);
   const auto colours = Learn(Look{}, rng);
   ASSERT_TRUE(colours.ok()) << colours.status().message();
   double worst_fit_px = 0, blob_lag_at_4mm_px = 0;
@@ -118,14 +117,14 @@ TEST(ClippedIris, FindsTheIrisTheSkinHalfHides) {
     worst_fit_px = std::max(worst_fit_px, (*fitted - truth).norm());
     if (turn_mm.x() == -4 && turn_mm.y() == 0) blob_lag_at_4mm_px = blob->centre_px.x() - truth.x();
   }
-  // The blob's centre is the visible part's, 1.6 mm short (3.2 px); the disc's is the iris's
-  // (worst 0.54 px here).
+  // The blob's centre is the visible part's, about 1.8 mm short (3.5–3.7 px over seeds 1–10);
+  // the disc's is the iris's (worst 0.29–0.85 px over those seeds).
   EXPECT_GT(blob_lag_at_4mm_px, 2.0);
   EXPECT_LT(worst_fit_px, 1.0);
 }
 
 TEST(ClippedIris, RefusesALimbusTheColourOfSkin) {
-  std::mt19937 rng(8);
+  cv::RNG rng(8);
   Look brown;
   // Its blend with the sclera is the skin's colour; its pupil, as on the simulator's blurred
   // frontal images, is not resolved.
@@ -137,7 +136,7 @@ TEST(ClippedIris, RefusesALimbusTheColourOfSkin) {
 }
 
 TEST(ClippedIris, RefusesAClosedEye) {
-  std::mt19937 rng(9);
+  cv::RNG rng(9);
   Look closed;
   closed.open = false;
   const auto colours = Learn(closed, rng);
@@ -146,7 +145,7 @@ TEST(ClippedIris, RefusesAClosedEye) {
 }
 
 TEST(ClippedIris, BadInput) {
-  std::mt19937 rng(10);
+  cv::RNG rng(10);
   const auto colours = Learn(Look{}, rng);
   ASSERT_TRUE(colours.ok()) << colours.status().message();
   const cv::Mat image = Draw(Look{}, kAhead, rng);
